@@ -46,6 +46,7 @@ _atan2 = math.atan2
 _acos = math.acos
 _sin = math.sin
 _isfinite = math.isfinite
+_UNIT_TOLERANCE = Q.UNIT_TOLERANCE
 
 
 class OneEuroRotation:
@@ -60,6 +61,12 @@ class OneEuroRotation:
 
     def __init__(self, params: OneEuroParams) -> None:
         self.p = params
+        # the parameters as plain attributes, and tau(d_cutoff) once (the same float as
+        # computing it per step)
+        self._enabled = params.enabled
+        self._min_cutoff = params.min_cutoff_hz
+        self._beta = params.beta
+        self._tau_d = 1.0 / (_TWO_PI * params.d_cutoff_hz)
         self.reset()
 
     def reset(self) -> None:
@@ -69,8 +76,7 @@ class OneEuroRotation:
         self._t_ns = 0
 
     def __call__(self, q: Quat, t_ns: int) -> Quat:
-        p = self.p
-        if not p.enabled:
+        if not self._enabled:
             return q
         a = self._q
         raw = self._raw
@@ -91,9 +97,9 @@ class OneEuroRotation:
         speed = 2.0 * _atan2(_sqrt(rx * rx + ry * ry + rz * rz), abs(rw)) / dt  # rad/s
         self._raw = q
         sp = self._speed
-        sp = sp + 1.0 / (1.0 + (1.0 / (_TWO_PI * p.d_cutoff_hz)) / dt) * (speed - sp)
+        sp = sp + 1.0 / (1.0 + self._tau_d / dt) * (speed - sp)
         self._speed = sp
-        cutoff = p.min_cutoff_hz + p.beta * abs(sp)
+        cutoff = self._min_cutoff + self._beta * abs(sp)
         t = 1.0 / (1.0 + (1.0 / (_TWO_PI * cutoff)) / dt)
         # quat.slerp(a, q, t), then quat.normalize
         aw, ax, ay, az = a
@@ -135,21 +141,42 @@ def _twist(q: Quat, axis: tuple[float, float, float]) -> Quat:
     return Q.IDENTITY if n < 1e-9 else (t[0] / n, t[1] / n, t[2] / n, t[3] / n)
 
 
+class _Reference:
+    """One calibration: the reference q0, its heading h, and per protocol the constant sides
+    of the mapping (a h*, q0* h a*). Published by swapping ``Processor._cal`` (one attribute
+    store, atomic), so the reader thread needs no lock per sample; ``sides`` is filled in by
+    the reader as protocols appear."""
+
+    __slots__ = ("heading", "ref", "sides")
+
+    def __init__(self, ref: Quat | None, heading: Quat) -> None:
+        self.ref = ref
+        self.heading = heading
+        self.sides: dict[str, tuple[Quat, Quat]] = {}
+
+
 class Processor:
-    """Stateful per tracker; ``process`` runs in the reader thread, ``calibrate`` anywhere."""
+    """Stateful per tracker; ``process`` runs in the reader thread, ``calibrate`` anywhere.
+
+    ``process`` takes no lock: ``calibrate`` publishes a new ``_Reference`` in one attribute
+    store and the reader notices it on its next sample (and only then resets the filter,
+    so the filter's state is only ever touched by the reader thread)."""
 
     def __init__(self, config: TrackerConfig) -> None:
         self.config = config
-        self._lock = threading.Lock()
+        self._auto = config.auto_calibrate
+        self._lock = threading.Lock()  # serialises calibrations (never taken per sample)
         self._filter = OneEuroRotation(config.one_euro)
-        self._ref: Quat | None = None
-        self._heading: Quat = Q.IDENTITY
-        self._last_raw: Quat | None = None
-        self._last_protocol = ""
+        self._cal = _Reference(None, Q.IDENTITY)
+        self._filter_cal = self._cal  # the calibration the filter's state belongs to
+        self._last: tuple[Quat, str] | None = None  # newest accepted (unit q, protocol)
         self._last_dev_t: dict[str, int] = {}
         self._maps: dict[str, tuple[Quat, tuple[float, float, float]]] = {}
-        self._sides_cache: dict[str, tuple[Quat, Quat]] = {}
         self.calibrations = 0
+
+    @property
+    def _ref(self) -> Quat | None:
+        return self._cal.ref
 
     def _map(self, protocol: str) -> tuple[Quat, tuple[float, float, float]]:
         m = self._maps.get(protocol)
@@ -198,7 +225,7 @@ class Processor:
                 _isfinite(w) and _isfinite(x) and _isfinite(y) and _isfinite(z)):
             return "non_finite"
         n = _sqrt(w * w + x * x + y * y + z * z)
-        if not abs(n - 1.0) <= Q.UNIT_TOLERANCE:
+        if not abs(n - 1.0) <= _UNIT_TOLERANCE:
             return "non_unit"
         dev_t = s.device_t_ns
         if dev_t is not None:  # no clock of its own: arrival order is the only order there is
@@ -212,59 +239,67 @@ class Processor:
             last_t[key] = dev_t
         q = (w / n, x / n, y / n, z / n)  # |q| is within the tolerance of 1 here
         protocol = s.protocol
-        with self._lock:
-            self._last_raw = q
-            self._last_protocol = protocol
-            if self._ref is None and self.config.auto_calibrate:
-                self._set_reference(q, protocol)
-            # q_model = (a h*) q (q0* h a*): the two constant sides are cached per protocol
-            # and reference, so a sample costs two products instead of five.
-            sides = self._sides_cache.get(protocol)
-            if sides is None:
-                sides = self._sides(protocol)
-            (aw, ax, ay, az), (bw, bx, by, bz) = sides
-            w, x, y, z = q
-            # m = left * q
-            mw = aw * w - ax * x - ay * y - az * z
-            mx = aw * x + ax * w + ay * z - az * y
-            my = aw * y - ax * z + ay * w + az * x
-            mz = aw * z + ax * y - ay * x + az * w
-            # mapped = canonical(m * right)
-            w = mw * bw - mx * bx - my * by - mz * bz
-            x = mw * bx + mx * bw + my * bz - mz * by
-            y = mw * by - mx * bz + my * bw + mz * bx
-            z = mw * bz + mx * by - my * bx + mz * bw
-            mapped = (-w, -x, -y, -z) if w < 0 else (w, x, y, z)
-            out = self._filter(mapped, s.t_ns)
+        self._last = (q, protocol)  # one store: calibrate() never sees a torn pair
+        cal = self._cal
+        if cal.ref is None and self._auto:
+            with self._lock:  # once: the first sample becomes the reference
+                if self._cal.ref is None:
+                    self._set_reference(q, protocol)
+                cal = self._cal
+        if cal is not self._filter_cal:
+            self._filter.reset()  # a calibration is a deliberate jump: do not smooth across it
+            self._filter_cal = cal
+        # q_model = (a h*) q (q0* h a*): the two constant sides are cached per protocol and
+        # reference, so a sample costs two products instead of five.
+        sides = cal.sides.get(protocol)
+        if sides is None:
+            sides = self._sides_of(cal, protocol)
+        (aw, ax, ay, az), (bw, bx, by, bz) = sides
+        w, x, y, z = q
+        # m = left * q
+        mw = aw * w - ax * x - ay * y - az * z
+        mx = aw * x + ax * w + ay * z - az * y
+        my = aw * y - ax * z + ay * w + az * x
+        mz = aw * z + ax * y - ay * x + az * w
+        # mapped = canonical(m * right)
+        w = mw * bw - mx * bx - my * by - mz * bz
+        x = mw * bx + mx * bw + my * bz - mz * by
+        y = mw * by - mx * bz + my * bw + mz * bx
+        z = mw * bz + mx * by - my * bx + mz * bw
+        mapped = (-w, -x, -y, -z) if w < 0 else (w, x, y, z)
+        out = self._filter(mapped, s.t_ns)
         if out[0] < 0:
             out = (-out[0], -out[1], -out[2], -out[3])
         return Orientation(s.t_ns, out)
 
     def _sides(self, protocol: str) -> tuple[Quat, Quat]:
-        sides = self._sides_cache.get(protocol)
+        return self._sides_of(self._cal, protocol)
+
+    def _sides_of(self, cal: _Reference, protocol: str) -> tuple[Quat, Quat]:
+        sides = cal.sides.get(protocol)
         if sides is None:
             a, _ = self._map(protocol)
-            if self._ref is not None:
-                left = Q.mul(a, Q.conj(self._heading))
-                right = Q.mul(Q.mul(Q.conj(self._ref), self._heading), Q.conj(a))
+            if cal.ref is not None:
+                left = Q.mul(a, Q.conj(cal.heading))
+                right = Q.mul(Q.mul(Q.conj(cal.ref), cal.heading), Q.conj(a))
             else:
                 left, right = a, Q.conj(a)
             sides = (left, right)
-            self._sides_cache[protocol] = sides
+            cal.sides[protocol] = sides
         return sides
 
     def _set_reference(self, q: Quat, protocol: str) -> None:
+        """Publish q as the new reference (callers hold ``_lock``); the reader resets the
+        filter when it sees it."""
         _, up = self._map(protocol)
-        self._ref = q
-        self._heading = _twist(q, up)
-        self._sides_cache.clear()
-        self._filter.reset()  # a calibration is a deliberate jump: do not smooth across it
+        self._cal = _Reference(q, _twist(q, up))
 
     def calibrate(self) -> bool:
         """The newest orientation becomes the reference. False when there is none yet."""
         with self._lock:
-            if self._last_raw is None:
+            last = self._last
+            if last is None:
                 return False
-            self._set_reference(self._last_raw, self._last_protocol)
+            self._set_reference(*last)
             self.calibrations += 1
             return True

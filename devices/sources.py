@@ -86,25 +86,27 @@ def parse_source(name: str) -> SourceSpec:
 
 
 class RateMeter:
-    """Samples per second over the last half second; reads 0 after two silent seconds."""
+    """Samples per second from a count and a last-sample time the producer keeps anyway.
+
+    Nothing is called per sample (at 1 kHz a method call per sample costs more than the count):
+    ``read`` computes the rate over the window since the read that opened it, once that window
+    is at least half a second long, and reads 0 after two silent seconds.
+    """
 
     def __init__(self) -> None:
         self._start = time.monotonic()
-        self._count = 0
+        self._count0 = 0
         self.rate_hz = 0.0
-        self._last = 0.0
 
-    def tick(self, now: float) -> None:
-        self._count += 1
-        self._last = now
+    def read(self, count: int, last_mono: float | None, now: float) -> float:
+        if last_mono is None or now - last_mono > 2.0:
+            self._start, self._count0, self.rate_hz = now, count, 0.0  # silent: start over
+            return 0.0
         dt = now - self._start
         if dt >= 0.5:
-            self.rate_hz = self._count / dt
-            self._count = 0
-            self._start = now
-
-    def read(self, now: float) -> float:
-        return 0.0 if now - self._last > 2.0 else self.rate_hz
+            self.rate_hz = (count - self._count0) / dt
+            self._start, self._count0 = now, count
+        return self.rate_hz
 
 
 @dataclass
@@ -146,6 +148,9 @@ class Channel:
         self._detecting = isinstance(self.parser, Detector)
         self.fuser: Fuser | None = None
         self.has_quat = False
+        # True once detection has locked and the stream carries orientation: from then on the
+        # parser's samples pass as they are, and UdpSource.run calls ``_parse`` itself.
+        self.direct = False
         self.meter = RateMeter()
         self.sender_key = ""  # "ADDRESS:PORT", formatted once per sender
 
@@ -166,6 +171,7 @@ class Channel:
                 self.protocol = det.chosen
                 self._parse = self._direct(det.parser)
                 self._detecting = False
+                self.direct = self.has_quat
         if parsed.rejects:
             for r in parsed.rejects:
                 rejects[r] += 1
@@ -176,6 +182,7 @@ class Channel:
         for s in samples:
             if s.quat_wxyz is not None:
                 self.has_quat = True
+                self.direct = not self._detecting
             elif not self.has_quat and s.has_raw:
                 if self.fuser is None:
                     self.fuser = Fuser(gain=self.config.fusion_gain)
@@ -317,7 +324,7 @@ class UdpSource(Source):
             chans = list(self._channels.values())
         out = []
         for ch, info in chans:
-            info.rate_hz = ch.meter.read(now)
+            info.rate_hz = ch.meter.read(info.samples, info.last_heard_mono or None, now)
             info.protocol = ch.protocol
             out.append(SenderInfo(**info.__dict__))
         return out
@@ -347,7 +354,8 @@ class UdpSource(Source):
 
     def run(self) -> None:
         # The per-datagram path, written out in one frame: it runs at 1 kHz and more, and on a
-        # busy machine each extra function it touches costs a cache refill per datagram.
+        # busy machine each extra function it touches costs a cache refill per datagram (the
+        # thread sleeps between datagrams, so every datagram starts cold).
         recvfrom = self.sock.recvfrom
         time_ns = time.time_ns
         monotonic = time.monotonic
@@ -378,15 +386,26 @@ class UdpSource(Source):
                 got = channels.get(addr) if addr == self._last_addr else None
                 ch, info = got if got is not None else self._channel(addr)
                 info.packets += 1
-                now = info.last_heard_mono = monotonic()
-                try:
-                    samples = ch.feed(data, t_ns, ch.sender_key, rejects)
-                except Exception:
-                    rejects["internal_error"] += 1
-                    samples = []
+                info.last_heard_mono = monotonic()
+                samples: list[DeviceSample]
+                if ch.direct:  # Channel.feed for a locked orientation stream, inlined
+                    try:
+                        parsed = ch._parse(data, t_ns, ch.sender_key)
+                        if parsed.rejects:
+                            for r in parsed.rejects:
+                                rejects[r] += 1
+                        samples = parsed.samples
+                    except Exception:  # a parser bug costs one packet
+                        rejects["internal_error"] += 1
+                        samples = []
+                else:
+                    try:
+                        samples = ch.feed(data, t_ns, ch.sender_key, rejects)
+                    except Exception:
+                        rejects["internal_error"] += 1
+                        samples = []
                 for s in samples:
-                    info.samples += 1
-                    ch.meter.tick(now)
+                    info.samples += 1  # with last_heard_mono, the sender's rate (RateMeter)
                     if s.device_id is not None:
                         info.device_id = s.device_id
                     if s.quat_wxyz is not None:

@@ -56,8 +56,11 @@ class Tracker:
         self._latest: Orientation | None = None
         self._raw_latest: DeviceSample | None = None
         self._last_mono: float | None = None
+        # No lock: the reader thread only appends and drain_samples() only pops from the other
+        # end; deque.append and deque.popleft are each atomic (one C call under the GIL; the
+        # collections docs: "thread-safe ... appends and pops from either side").
         self._ring: deque[DeviceSample] = deque(maxlen=RAW_RING_SIZE)
-        self._ring_lock = threading.Lock()
+        self._drain_lock = threading.Lock()  # two drainers at once must not split the ring
         self.ring_dropped = 0
         self._proc_rejects: dict[str, int] = {}
         self.accepted = 0
@@ -70,26 +73,24 @@ class Tracker:
 
     # reader thread --------------------------------------------------------------------------
     def _on_sample(self, s: DeviceSample) -> None:
-        with self._ring_lock:
-            ring = self._ring
-            if len(ring) == RAW_RING_SIZE:
-                self.ring_dropped += 1
-            ring.append(s)
+        ring = self._ring
+        if len(ring) == RAW_RING_SIZE:
+            self.ring_dropped += 1  # only this thread writes it
+        ring.append(s)  # atomic, see __init__; a full ring drops its oldest
         if self.on_raw is not None:
             self.on_raw(s)
         if s.quat_wxyz is None:
             return  # raw sensors between orientations (logged, nothing to show)
         result = self.processor.process(s)
-        if isinstance(result, str):
+        if result.__class__ is str:  # a reject reason (an attribute load, not a call)
             self._proc_rejects[result] = self._proc_rejects.get(result, 0) + 1
             return
         self._raw_latest = s
-        self._latest = result
-        now = self._last_mono = time.monotonic()
-        self.accepted += 1
-        self.meter.tick(now)
+        self._latest = result  # type: ignore[assignment]  # (mypy does not narrow __class__)
+        self._last_mono = time.monotonic()
+        self.accepted += 1  # with _last_mono, the rate (RateMeter reads them)
         if self.on_publish is not None:
-            self.on_publish(s, result, time.time_ns())
+            self.on_publish(s, result, time.time_ns())  # type: ignore[arg-type]
 
     # the player's side ----------------------------------------------------------------------
     @property
@@ -116,10 +117,13 @@ class Tracker:
         self.processor.calibrate()
 
     def drain_samples(self) -> list[DeviceSample]:
-        with self._ring_lock:
-            out = list(self._ring)
-            self._ring.clear()
-        return out
+        # One popleft per sample, never list() + clear(): the reader may append between those
+        # two and that sample would be lost. The reader only appends, so len() is a lower
+        # bound of what is there to pop.
+        ring = self._ring
+        pop = ring.popleft
+        with self._drain_lock:
+            return [pop() for _ in range(len(ring))]
 
     def senders(self) -> list[SenderInfo]:
         return self.source.senders()
@@ -131,7 +135,8 @@ class Tracker:
             rejected[k] = rejected.get(k, 0) + v
         sender = self._raw_latest.sender if self._raw_latest else self.source.sender
         return {
-            "rate_hz": round(self.meter.read(time.monotonic()), 2),
+            "rate_hz": round(self.meter.read(self.accepted, self._last_mono, time.monotonic()),
+                             2),
             "received": self.accepted,
             "samples": self.source.samples,
             "packets": self.source.packets,

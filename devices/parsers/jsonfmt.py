@@ -42,23 +42,25 @@ _ZIG_TS = re.compile(
 
 
 # json.loads(bytes) = detect the encoding, decode, JSONDecoder.decode -> raw_decode -> the C
-# scanner, then a trailing-data check: three Python frames we skip with the documented
-# raw_decode on the (already stripped) text. It ran once per datagram at 1 kHz.
-_raw_decode = json.JSONDecoder().raw_decode
+# scanner, then a trailing-data check: four Python frames. We call the decoder's scanner
+# (``scan_once``, what the documented ``raw_decode`` calls, which only turns its StopIteration
+# into "Expecting value") on the text ourselves; it ran once per datagram at 1 kHz. A test
+# checks ``_load`` accepts, rejects and decodes exactly as json.loads does.
+_scan_once = json.JSONDecoder().scan_once  # type: ignore[attr-defined]  # (not in typeshed)
 
 
 def _load(data: bytes) -> Any:
     if len(data) > MAX_JSON_BYTES:
         raise Reject("oversized")
-    s = data.strip()
+    s = data.strip()  # returns data itself when there is nothing to strip
     if not s.startswith((b"{", b"[")):
         raise Reject("not_json")
     try:
         if len(s) > 1 and not s[1]:
             return json.loads(s)  # a NUL second byte: json.loads reads it as UTF-16/32
         text = s.decode("utf-8", "surrogatepass")  # what json.loads does for UTF-8 bytes
-        obj, end = _raw_decode(text)
-    except (ValueError, RecursionError):  # JSONDecodeError, UnicodeDecodeError
+        obj, end = _scan_once(text, 0)
+    except (StopIteration, ValueError, RecursionError):  # + JSONDecodeError, UnicodeDecodeError
         raise Reject("bad_json") from None
     if end != len(text):  # json.loads' "Extra data" (no trailing whitespace: stripped)
         raise Reject("bad_json")
@@ -204,8 +206,8 @@ def parse_plain_json(data: bytes, t_ns: int = 0, sender: str = "", order: str = 
             dev_t = int(num(obj["t"]) * 1e9) if "t" in obj else None
         dev_id = obj.get("id")
         dev_id = clip_id(dev_id) if type(dev_id) is str else None
-        out.samples.append(DeviceSample(t_ns=t_ns, sender=sender, protocol="json",
-                                        device_t_ns=dev_t, device_id=dev_id, quat_wxyz=q))
+        # positional: t_ns, sender, protocol, device_t_ns, device_id, quat_wxyz
+        out.samples.append(DeviceSample(t_ns, sender, "json", dev_t, dev_id, q))
     except Reject as r:
         out.rejects.append(r.reason)
     except (OverflowError, ValueError):

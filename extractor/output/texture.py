@@ -22,6 +22,7 @@ import trimesh
 from extractor.render.projection import IntrinsicsLike
 
 MIN_COS = 0.15  # grazing views smear texels across the surface: ignore them
+PNG_COMPRESS_LEVEL = 4
 
 
 @dataclass
@@ -41,8 +42,13 @@ class UnwrappedPart:
     def to_trimesh(self, texture_rgb: np.ndarray) -> trimesh.Trimesh:
         from PIL import Image
 
+        image = Image.fromarray(texture_rgb)
+        # trimesh writes the atlas as PNG through PIL; at zlib level 4 (PIL's documented
+        # per-image encoderinfo) it encodes ~3x faster than the default 6, and smaller: our
+        # video-coloured atlases favour level 4's match strategy (measured on baked atlases)
+        image.encoderinfo = {"compress_level": PNG_COMPRESS_LEVEL}
         material = trimesh.visual.material.PBRMaterial(
-            baseColorTexture=Image.fromarray(texture_rgb), metallicFactor=0.0,
+            baseColorTexture=image, metallicFactor=0.0,
             roughnessFactor=0.8, name=self.name)
         visual = trimesh.visual.TextureVisuals(uv=self.uv, material=material)
         return trimesh.Trimesh(self.vertices, self.faces, visual=visual, process=False)
@@ -60,29 +66,36 @@ def unwrap_part(name: str, mesh: trimesh.Trimesh, base_rgb: tuple[float, float, 
     s = size_px
     # Rasterise face indices in atlas space (image row 0 = v 1).
     px = np.stack([uv[:, 0] * s - 0.5, (1.0 - uv[:, 1]) * s - 0.5], 1)
+    face_px = px[faces]  # (F, 3, 2)
+    corners = np.round(face_px * 16).astype(np.int32)  # 4 bits of sub-pixel precision
     face_img = np.full((s, s), -1, np.int32)
-    for f, tri in enumerate(faces):
-        pts = np.round(px[tri] * 16).astype(np.int32)  # 4 bits of sub-pixel precision
-        cv2.fillConvexPoly(face_img, pts, f, lineType=cv2.LINE_8, shift=4)
+    for f in range(len(faces)):
+        cv2.fillConvexPoly(face_img, corners[f], f, lineType=cv2.LINE_8, shift=4)
     rows, cols = np.nonzero(face_img >= 0)
     fidx = face_img[rows, cols]
-    a, b, c = (px[faces[fidx, i]] for i in range(3))
-    p = np.stack([cols, rows], 1).astype(np.float64)
-    v0, v1, v2 = b - a, c - a, p - a
-    d00 = (v0 * v0).sum(1)
-    d01 = (v0 * v1).sum(1)
-    d11 = (v1 * v1).sum(1)
-    d20 = (v2 * v0).sum(1)
-    d21 = (v2 * v1).sum(1)
+    # Barycentric coordinates of each texel centre: the per-face terms once per face, the
+    # per-texel ones written out component by component (no reductions over tiny axes).
+    a = face_px[:, 0]
+    e0, e1 = face_px[:, 1] - a, face_px[:, 2] - a
+    d00 = e0[:, 0] * e0[:, 0] + e0[:, 1] * e0[:, 1]
+    d01 = e0[:, 0] * e1[:, 0] + e0[:, 1] * e1[:, 1]
+    d11 = e1[:, 0] * e1[:, 0] + e1[:, 1] * e1[:, 1]
     den = d00 * d11 - d01 * d01
     den[np.abs(den) < 1e-12] = 1e-12
-    w1 = np.clip((d11 * d20 - d01 * d21) / den, 0, 1)
-    w2 = np.clip((d00 * d21 - d01 * d20) / den, 0, 1)
+    ax, ay = a[fidx, 0], a[fidx, 1]
+    v2x, v2y = cols - ax.astype(np.float64), rows - ay.astype(np.float64)
+    d20 = v2x * e0[fidx, 0] + v2y * e0[fidx, 1]
+    d21 = v2x * e1[fidx, 0] + v2y * e1[fidx, 1]
+    f00, f01, f11, fden = d00[fidx], d01[fidx], d11[fidx], den[fidx]
+    w1 = np.clip((f11 * d20 - f01 * d21) / fden, 0, 1)
+    w2 = np.clip((f00 * d21 - f01 * d20) / fden, 0, 1)
     w0 = np.clip(1 - w1 - w2, 0, 1)
-    tri3 = verts[faces[fidx]]
-    pos = w0[:, None] * tri3[:, 0] + w1[:, None] * tri3[:, 1] + w2[:, None] * tri3[:, 2]
-    fn = np.cross(tri3[:, 1] - tri3[:, 0], tri3[:, 2] - tri3[:, 0])
+    tri = verts[faces]  # (F, 3, 3)
+    pos = (w0[:, None] * tri[fidx, 0] + w1[:, None] * tri[fidx, 1]
+           + w2[:, None] * tri[fidx, 2])
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-12)
+    fn = fn[fidx]
     return UnwrappedPart(name=name, vertices=verts, faces=faces, uv=uv.astype(np.float64),
                          base_rgb=base_rgb, size_px=s, texel_rc=np.stack([rows, cols], 1),
                          texel_pos=pos, texel_normal=fn)
@@ -95,6 +108,13 @@ class TextureBaker:
         self.parts = list(parts)
         self._acc = [np.zeros((len(p.texel_pos), 3)) for p in self.parts]
         self._w = [np.zeros(len(p.texel_pos)) for p in self.parts]
+        # Per-texel constants, coordinates as rows: every view is then a few element-wise
+        # passes, with no BLAS call (whose worker threads spin and compete with the main
+        # thread on a busy two-core machine: a (N, 3) @ (3, 3) took 10x its quiet time).
+        self._pos = [np.ascontiguousarray(p.texel_pos.T, np.float64) for p in self.parts]
+        self._nrm = [np.ascontiguousarray(p.texel_normal.T, np.float64) for p in self.parts]
+        self._n_dot_p = [(n * q).sum(0) for n, q in zip(self._nrm, self._pos, strict=True)]
+        self._p_sq = [(q * q).sum(0) for q in self._pos]
         self.views = 0
 
     def add_view(self, rgb: np.ndarray, k: IntrinsicsLike, T_cam_model: np.ndarray,
@@ -103,33 +123,54 @@ class TextureBaker:
         """One frame: ``rgb`` (H, W, 3) uint8, ``depth_m`` the render of every present part at
         this pose (0 = empty), ``exclude`` the hand-and-tool mask, ``present`` per part."""
         h, w = depth_m.shape
-        R, t = T_cam_model[:3, :3], T_cam_model[:3, 3]
-        img = rgb.astype(np.float64)
-        for i, part in enumerate(self.parts):
+        R = np.asarray(T_cam_model[:3, :3], np.float64)
+        t = np.asarray(T_cam_model[:3, 3], np.float64)
+        e = [float(x) for x in -R.T @ t]  # the camera centre in the model frame
+        e_sq = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+        min_cos_sq = MIN_COS * MIN_COS
+        colours = rgb.reshape(-1, 3)
+        depth = depth_m.reshape(-1)
+        excl = None if exclude is None else np.asarray(exclude, bool).reshape(-1)
+        for i in range(len(self.parts)):
             if present is not None and not present[i]:
                 continue
-            pc = part.texel_pos @ R.T + t
-            z = pc[:, 2]
-            ok = z > 1e-6
-            u = np.where(ok, k.fx * pc[:, 0] / np.where(ok, z, 1) + k.cx, -1)
-            v = np.where(ok, k.fy * pc[:, 1] / np.where(ok, z, 1) + k.cy, -1)
-            ui, vi = np.round(u).astype(np.int64), np.round(v).astype(np.int64)
-            ok &= (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
-            idx = np.flatnonzero(ok)
+            pos, nrm = self._pos[i], self._nrm[i]
+            # The view angle first, in the model frame: cos = |n . (e - p)| / |e - p|, the
+            # cosine the camera sees (abs: meshes may be wound either way). Expanded with the
+            # constants n.p and |p|^2 and compared squared, it is cheap for every texel, and
+            # it drops the back half of each part before the projection.
+            facing = nrm[0] * e[0]
+            facing += nrm[1] * e[1]
+            facing += nrm[2] * e[2]
+            facing -= self._n_dot_p[i]
+            pe = pos[0] * e[0]
+            pe += pos[1] * e[1]
+            pe += pos[2] * e[2]
+            dist_sq = self._p_sq[i] - 2.0 * pe
+            dist_sq += e_sq
+            idx = np.flatnonzero(facing * facing > min_cos_sq * dist_sq)
             if idx.size == 0:
                 continue
-            uu, vv = ui[idx], vi[idx]
-            d = depth_m[vv, uu]
-            keep = (d > 0) & (np.abs(d - z[idx]) < depth_tol_m + 0.01 * z[idx])
-            if exclude is not None:
-                keep &= ~exclude[vv, uu]
-            n_cam = part.texel_normal[idx] @ R.T
-            view = -pc[idx] / np.linalg.norm(pc[idx], axis=1, keepdims=True)
-            cos = np.abs((n_cam * view).sum(1))  # abs: meshes may be wound either way
-            keep &= cos > MIN_COS
-            idx, uu, vv, cos = idx[keep], uu[keep], vv[keep], cos[keep]
+            cos = np.abs(facing[idx]) / np.sqrt(np.maximum(dist_sq[idx], 1e-24))
+            px, py, pz = pos[:, idx]
+            x = R[0, 0] * px + R[0, 1] * py + R[0, 2] * pz + t[0]
+            y = R[1, 0] * px + R[1, 1] * py + R[1, 2] * pz + t[1]
+            z = R[2, 0] * px + R[2, 1] * py + R[2, 2] * pz + t[2]
+            front = z > 1e-6
+            zs = np.where(front, z, 1.0)
+            ui = np.round(k.fx * x / zs + k.cx).astype(np.int64)
+            vi = np.round(k.fy * y / zs + k.cy).astype(np.int64)
+            ok = front & (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
+            lin = vi[ok] * w + ui[ok]
+            sel, z, cos = np.flatnonzero(ok), z[ok], cos[ok]
+            d = depth[lin]
+            keep = (d > 0) & (np.abs(d - z) < depth_tol_m + 0.01 * z)
+            if excl is not None:
+                keep &= ~excl[lin]
+            lin, cos = lin[keep], cos[keep]
+            idx = idx[sel[keep]]
             weight = cos * cos
-            self._acc[i][idx] += img[vv, uu] * weight[:, None]
+            self._acc[i][idx] += colours[lin] * weight[:, None]
             self._w[i][idx] += weight
         self.views += 1
 

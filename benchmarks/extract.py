@@ -18,6 +18,13 @@ Baseline measured in the same run: decoding the video alone (frames per second o
 FrameStore), so the throughputs are also printed as a ratio to plain decoding.
 Goals: every step right on the car, >= 95 % of steps over the suite, IoU >= 0.9,
 tracking >= 30 fps at 640x360, labels >= 60 fps, total faster than real time.
+
+Every stage is also printed as a multiple of the video's duration (``stages_over_duration``:
+a stage over 1.0 alone keeps the whole run slower than real time), and after the suite a table
+of each stage's share of the total. ``--breakdown`` adds the time inside the stages spent in
+the pieces that dominate them (registration, hand-model fits and segmentation, tracking
+steps, pose renders, texture baking, package writing), measured by wrapping those functions
+in this process (no source is changed; a piece that is renamed is reported missing).
 """
 
 from __future__ import annotations
@@ -57,13 +64,101 @@ def _decode_fps(video: Path) -> float:
     return n / max(time.perf_counter() - t, 1e-9)
 
 
-def run_one(name: str, model_path: Path, video_dir: Path, out_dir: Path) -> dict[str, object]:
+class Breakdown:
+    """Time spent in named functions, by wrapping them for the length of one extraction."""
+
+    # (module, attribute path, label), patched where the caller looks the name up; the hand
+    # segmenter is counted separately while the backward pass runs and after it (labels and
+    # texture segment the frames they use again)
+    TARGETS = (
+        ("extractor.pipeline.sequence", "SequenceExtractor._register_now", "registration"),
+        ("extractor.pipeline.sequence", "SequenceExtractor._fit_hands", "hand-model fits"),
+        ("extractor.pipeline.hands", "VideoHands.__call__", "hand segmentation"),
+        ("extractor.vision.tracker", "RegionTracker.track_step", "tracker steps"),
+        ("extractor.pipeline.sequence", "SequenceExtractor._render_ids", "pass: part renders"),
+        ("extractor.pipeline.run", "_PoseRenderer.render", "outputs: pose renders"),
+        ("extractor.pipeline.run", "cut_label_clip", "labels: cut_label_clip"),
+        ("extractor.output.texture", "TextureBaker.add_view", "texture: add_view"),
+        ("extractor.output.texture", "TextureBaker.finish", "texture: inpaint"),
+        ("extractor.pipeline.run", "unwrap_part", "texture: unwrap"),
+        ("extractor.output.package", "model_glb", "package: model GLB"),
+        ("extractor.pipeline.run", "write_tutorial", "package: write"),
+    )
+
+    def __init__(self) -> None:
+        self.s: dict[str, float] = {}
+        self.n: dict[str, int] = {}
+        self.missing: list[str] = []
+        self._undo: list[tuple[object, str, object]] = []
+        self._in_pass = False
+
+    def __enter__(self) -> Breakdown:
+        import importlib
+
+        for mod_name, path, label in self.TARGETS:
+            try:
+                owner: object = importlib.import_module(mod_name)
+                *outer, attr = path.split(".")
+                for part in outer:
+                    owner = getattr(owner, part)
+                fn = getattr(owner, attr)
+            except (ImportError, AttributeError):
+                self.missing.append(f"{mod_name}.{path}")
+                continue
+            self._undo.append((owner, attr, fn))
+            setattr(owner, attr, self._wrap(fn, label))
+        import extractor.pipeline.sequence as sq
+
+        run = sq.SequenceExtractor.run
+        self._undo.append((sq.SequenceExtractor, "run", run))
+
+        def in_pass(*a: object, **kw: object) -> object:
+            self._in_pass = True
+            try:
+                return run(*a, **kw)  # type: ignore[arg-type]
+            finally:
+                self._in_pass = False
+        setattr(sq.SequenceExtractor, "run", in_pass)  # noqa: B010
+        return self
+
+    def _wrap(self, fn: object, label: str) -> object:
+        def timed(*a: object, **kw: object) -> object:
+            key = label
+            if label == "hand segmentation":
+                key += " (pass)" if self._in_pass else " (labels, texture)"
+            t = time.perf_counter()
+            try:
+                return fn(*a, **kw)  # type: ignore[operator]
+            finally:
+                self.s[key] = self.s.get(key, 0.0) + time.perf_counter() - t
+                self.n[key] = self.n.get(key, 0) + 1
+        return timed
+
+    def __exit__(self, *exc: object) -> None:
+        for owner, attr, fn in reversed(self._undo):
+            setattr(owner, attr, fn)
+
+    def rows(self, duration_s: float) -> dict[str, dict[str, float]]:
+        return {k: {"s": round(v, 3), "calls": self.n[k],
+                    "ms_each": round(1e3 * v / max(self.n[k], 1), 2),
+                    "over_duration": round(v / max(duration_s, 1e-9), 3)}
+                for k, v in sorted(self.s.items(), key=lambda kv: -kv[1])}
+
+
+def run_one(name: str, model_path: Path, video_dir: Path, out_dir: Path,
+            breakdown: bool = False) -> dict[str, object]:
     video = video_dir / "video.mp4"
     base_fps = _decode_fps(video)
     out = out_dir / f"{name}.smtut"
+    bd = Breakdown()
     t0 = time.perf_counter()
-    rep = extract(video, model_path, out, ExtractOptions(
-        intrinsics=video_dir / "intrinsics.json", quiet=True))
+    if breakdown:
+        with bd:
+            rep = extract(video, model_path, out, ExtractOptions(
+                intrinsics=video_dir / "intrinsics.json", quiet=True))
+    else:
+        rep = extract(video, model_path, out, ExtractOptions(
+            intrinsics=video_dir / "intrinsics.json", quiet=True))
     wall = time.perf_counter() - t0
     seq = rep.sequence
     assert seq is not None
@@ -86,7 +181,8 @@ def run_one(name: str, model_path: Path, video_dir: Path, out_dir: Path) -> dict
     track_s = t.get("track + detect", 0.0)
     n = len(seq.poses)
     pure = max(track_s - seq.register_s, 1e-9)
-    return {
+    dur = max(rep.video_duration_s, 1e-9)
+    out_row: dict[str, object] = {
         "video": name, "frames": truth.n_frames, "steps": len(truth.steps),
         "exact": sc.exact, "step_accuracy": round(sc.step_accuracy, 3),
         "kendall_tau": round(sc.kendall_tau, 3),
@@ -102,9 +198,17 @@ def run_one(name: str, model_path: Path, video_dir: Path, out_dir: Path) -> dict
         "label_fps": round(rep.label_frames / max(t.get("labels", 0.0), 1e-9), 1),
         "texture_s": round(t.get("texture", 0.0), 2),
         "stages_s": {kk: round(v, 2) for kk, v in t.items()},
-        "total_over_duration": round(wall / max(rep.video_duration_s, 1e-9), 2),
+        "stages_over_duration": {kk: round(v / dur, 3) for kk, v in t.items()},
+        "registration_and_hand_fits_s": round(seq.register_s, 2),
+        "video_duration_s": round(rep.video_duration_s, 2),
+        "total_over_duration": round(wall / dur, 2),
         "got": [list(s.parts) for s in seq.steps], "want": truth.steps,
     }
+    if breakdown:
+        out_row["breakdown"] = bd.rows(dur)
+        if bd.missing:
+            out_row["breakdown_missing"] = bd.missing
+    return out_row
 
 
 def main() -> int:
@@ -114,6 +218,8 @@ def main() -> int:
     ap.add_argument("--car-seed", type=int, default=1)
     ap.add_argument("--no-car", action="store_true")
     ap.add_argument("--keep", type=Path, help="keep videos and packages here")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="also time the pieces inside the stages (see the module docstring)")
     args = ap.parse_args()
     root = args.keep or Path(tempfile.mkdtemp(prefix="stepmirror-bench-"))
     root.mkdir(parents=True, exist_ok=True)
@@ -132,9 +238,15 @@ def main() -> int:
         runs.append((f"car-{d.name}", CAR, d))
     results = []
     for name, model_path, d in runs:
-        r = run_one(name, model_path, d, root)
+        r = run_one(name, model_path, d, root, args.breakdown)
         results.append(r)
-        print(json.dumps({k: v for k, v in r.items() if k not in ("got", "want")}), flush=True)
+        print(json.dumps({k: v for k, v in r.items() if k not in ("got", "want", "breakdown")}),
+              flush=True)
+        if "breakdown" in r:
+            for piece, row in r["breakdown"].items():  # type: ignore[attr-defined]
+                print(f"    {piece:<34} {row['s']:7.2f} s  {row['calls']:5d} x "
+                      f"{row['ms_each']:7.2f} ms  = {row['over_duration']:.3f}x duration",
+                      flush=True)
         if not r["exact"]:
             print(f"  got  {r['got']}\n  want {r['want']}", flush=True)
     sizes = [len(r["want"]) for r in results]  # type: ignore[arg-type]
@@ -143,7 +255,32 @@ def main() -> int:
     right = float(np.dot(accs, sizes))
     print(f"suite: {right / max(steps, 1):.1%} of {steps} steps in the right position; "
           f"{sum(bool(r['exact']) for r in results)}/{len(results)} videos exact")
+    _stage_table(results)
     return 0
+
+
+def _stage_table(results: list[dict[str, object]]) -> None:
+    """Which stages dominate: each stage's mean share of the total and multiple of the
+    video's duration over the videos run, and the floor the other stages leave."""
+    if not results:
+        return
+    names: list[str] = []
+    for r in results:
+        names += [k for k in r["stages_s"] if k not in names]  # type: ignore[attr-defined]
+    print(f"  {'stage':<16} {'share of total':>14} {'x duration':>11}")
+    for k in names:
+        share = np.mean([r["stages_s"].get(k, 0.0) /  # type: ignore[attr-defined]
+                         max(sum(r["stages_s"].values()), 1e-9)  # type: ignore[attr-defined]
+                         for r in results])
+        over = np.mean([r["stages_over_duration"].get(k, 0.0)  # type: ignore[attr-defined]
+                        for r in results])
+        print(f"  {k:<16} {share:>13.1%} {over:>10.3f}x")
+    total = np.mean([float(r["total_over_duration"]) for r in results])  # type: ignore[arg-type]
+    outputs = ("labels", "texture", "package")
+    floor = np.mean([sum(v for k, v in r["stages_over_duration"].items()  # type: ignore[attr-defined]
+                         if k not in outputs) for r in results])
+    print(f"  total {total:.2f}x the video's duration; without labels, texture and package "
+          f"(the other stages alone) {floor:.2f}x")
 
 
 if __name__ == "__main__":

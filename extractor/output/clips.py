@@ -66,8 +66,16 @@ def cut_label_clip(frames: Sequence[int], part_mask: Callable[[int], np.ndarray]
     if len(frames) > max_frames:
         pick = np.linspace(0, len(frames) - 1, max_frames).round().astype(int)
         frames = [frames[i] for i in pick]
-    hands = {i: hand_mask(i) for i in frames}
-    keep = action_frames([int(np.count_nonzero(hands[i])) for i in frames], min_hand_px)
+    # Each hand mask is reduced to its pixel count and circle at once: holding every mask of
+    # a long step until the action frames are known cost 230 kB per 640x360 frame.
+    hand_px: list[int] = []
+    hand_circle: dict[int, Circle | None] = {}
+    for i in frames:
+        hm = hand_mask(i)
+        n = int(np.count_nonzero(hm))
+        hand_px.append(n)
+        hand_circle[i] = enclosing_circle(hm) if n else None
+    keep = action_frames(hand_px, min_hand_px)
     kept = [i for i, k in zip(frames, keep, strict=True) if k] or frames
     part_c: list[Circle | None] = []
     hand_c: list[Circle | None] = []
@@ -76,7 +84,7 @@ def cut_label_clip(frames: Sequence[int], part_mask: Callable[[int], np.ndarray]
     last_part: Circle | None = None
     for i in kept:
         p = enclosing_circle(part_mask(i)) or last_part  # the part may be behind the hand
-        h = enclosing_circle(hands[i])
+        h = hand_circle[i]
         if p is None:
             continue
         last_part = p

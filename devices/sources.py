@@ -299,6 +299,7 @@ class UdpSource(Source):
         self._channels: OrderedDict[tuple[str, int], tuple[Channel, SenderInfo]] = OrderedDict()
         self._chan_lock = threading.Lock()
         self._last_addr: tuple[str, int] | None = None  # the last key of _channels
+        self._last_got: tuple[Channel, SenderInfo] | None = None  # and its value
         self.sock = socket.socket(socket.AF_INET6 if ":" in spec.host else socket.AF_INET,
                                   socket.SOCK_DGRAM)
         try:
@@ -335,7 +336,7 @@ class UdpSource(Source):
         if got is not None:
             with self._chan_lock:
                 self._channels.move_to_end(addr)
-            self._last_addr = addr
+            self._last_addr, self._last_got = addr, got
             return got
         with self._chan_lock:
             if len(self._channels) >= MAX_SENDERS:
@@ -349,7 +350,7 @@ class UdpSource(Source):
             ch.sender_key = f"{addr[0]}:{addr[1]}"
             got = (ch, SenderInfo(address=addr[0], port=addr[1]))
             self._channels[addr] = got
-            self._last_addr = addr
+            self._last_addr, self._last_got = addr, got
             return got
 
     def run(self) -> None:
@@ -359,7 +360,6 @@ class UdpSource(Source):
         recvfrom = self.sock.recvfrom
         time_ns = time.time_ns
         monotonic = time.monotonic
-        channels = self._channels
         sink = self.sink
         rejects: Counter[str] = Counter()
         while not self._closing:
@@ -383,7 +383,8 @@ class UdpSource(Source):
             elif len(data) > MAX_DATAGRAM_BYTES:
                 rejects["oversized"] += 1
             else:
-                got = channels.get(addr) if addr == self._last_addr else None
+                # the same sender as last time (the usual case): its channel without a lookup
+                got = self._last_got if addr == self._last_addr else None
                 ch, info = got if got is not None else self._channel(addr)
                 info.packets += 1
                 info.last_heard_mono = monotonic()

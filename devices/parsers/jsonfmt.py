@@ -34,7 +34,7 @@ from devices.parsers.base import (
     num,
     reorder,
 )
-from devices.samples import DeviceSample
+from devices.samples import DeviceSample, Quat
 
 _isfinite = math.isfinite
 _ZIG_TS = re.compile(
@@ -76,19 +76,33 @@ def _xyz(obj: Any, scale: float = 1.0) -> tuple[float, float, float]:
         raise Reject("missing_field") from None
 
 
+# Unix seconds at the start of each "YYYY MM DD HH MM" seen: a packet then costs one regex
+# match and an int, not a calendar.timegm (a stream's packets share the minute). Bounded.
+_zig_minutes: dict[tuple[str, ...], int | None] = {}
+
+
 def _zig_time_ns(ts: Any) -> int | None:
     if not isinstance(ts, str) or len(ts) > 64:
         return None
     m = _ZIG_TS.search(ts)
     if not m:
         return None
-    y, mo, d, h, mi, s = (int(g) for g in m.groups()[:6])
-    frac = m.group(7) or "0"
-    try:
-        secs = calendar.timegm((y, mo, d, h, mi, s, 0, 0, 0))
-    except (ValueError, OverflowError):
+    g = m.groups()
+    minute = g[:5]
+    base = _zig_minutes.get(minute, -1)
+    if base == -1:
+        y, mo, d, h, mi = (int(v) for v in minute)
+        try:  # timegm is linear in the seconds, which never make a date invalid
+            base = calendar.timegm((y, mo, d, h, mi, 0, 0, 0, 0))
+        except (ValueError, OverflowError):
+            base = None
+        if len(_zig_minutes) >= 64:
+            _zig_minutes.clear()
+        _zig_minutes[minute] = base
+    if base is None:
         return None
-    return secs * 1_000_000_000 + int(frac.ljust(9, "0")[:9])
+    frac = g[6] or "0"
+    return (base + int(g[5])) * 1_000_000_000 + int(frac.ljust(9, "0")[:9])
 
 
 def parse_zigsim_json(data: bytes, t_ns: int = 0, sender: str = "") -> Parsed:
@@ -105,22 +119,32 @@ def parse_zigsim_json(data: bytes, t_ns: int = 0, sender: str = "") -> Parsed:
         dev_id = None
         if isinstance(dev, dict) and isinstance(dev.get("uuid"), str):
             dev_id = clip_id(dev["uuid"])
-        quat = None
+        quat: Quat | None = None
         if "quaternion" in sd:
-            x, y, z = _xyz(sd["quaternion"])
-            w = sd["quaternion"].get("w")
-            if w is None:
-                raise Reject("missing_field")
-            quat = (num(w), x, y, z)
+            qd = sd["quaternion"]
+            fast = False
+            if type(qd) is dict:
+                # the common packet: four JSON floats; a finite sum means four finite values
+                w, x, y, z = qd.get("w"), qd.get("x"), qd.get("y"), qd.get("z")
+                fast = (type(w) is float and type(x) is float and type(y) is float
+                        and type(z) is float and _isfinite(w + x + y + z))
+            if fast:
+                quat = (w, x, y, z)  # type: ignore[assignment]  # (floats: checked above)
+            else:
+                x, y, z = _xyz(qd)
+                w = qd.get("w")
+                if w is None:
+                    raise Reject("missing_field")
+                quat = (num(w), x, y, z)
         accel = _xyz(sd["accel"]) if "accel" in sd else None  # already in G
         gyro = _xyz(sd["gyro"], RAD_TO_DEG) if "gyro" in sd else None
         if quat is None and gyro is None and accel is None:
             out.ignored += 1  # other ZIG SIM sensors (touch, battery, ...)
             return out
-        out.samples.append(DeviceSample(
-            t_ns=t_ns, sender=sender, protocol="zigsim-json",
-            device_t_ns=_zig_time_ns(obj.get("timestamp")), device_id=dev_id,
-            quat_wxyz=quat, accel_g=accel, gyro_dps=gyro))
+        # positional: t_ns, sender, protocol, device_t_ns, device_id, quat_wxyz, accel_g, gyro
+        out.samples.append(DeviceSample(t_ns, sender, "zigsim-json",
+                                        _zig_time_ns(obj.get("timestamp")), dev_id, quat,
+                                        accel, gyro))
     except Reject as r:
         out.rejects.append(r.reason)
     return out

@@ -22,12 +22,14 @@ import math
 import struct
 from typing import Any
 
+from pythonosc.osc_message import OscMessage
 from pythonosc.osc_packet import OscPacket
 
 from devices import quat as Q
 from devices.parsers.base import (
     G_MPS2,
     MAX_DATAGRAM_BYTES,
+    QUAT_ORDERS,
     RAD_TO_DEG,
     Parsed,
     Reject,
@@ -36,6 +38,7 @@ from devices.parsers.base import (
 )
 from devices.samples import DeviceSample
 
+_isfinite = math.isfinite
 _NTP_TO_UNIX_S = 2_208_988_800
 _BUNDLE = b"#bundle\x00"
 MAX_BUNDLE_DEPTH = 4
@@ -92,7 +95,12 @@ def _decode(data: bytes) -> tuple[list[tuple[str, list[Any]]], int | None]:
         if (sec, frac) != (0, 1):
             dev_t = (sec - _NTP_TO_UNIX_S) * 1_000_000_000 + (frac * 1_000_000_000 >> 32)
     try:
-        msgs = [(m.message.address, list(m.message.params)) for m in OscPacket(data).messages]
+        if data[:1] == b"/":  # one message: what OscPacket would wrap, without its layers
+            m = OscMessage(data)
+            msgs = [(m.address, m.params)]
+        else:
+            msgs = [(m.message.address, list(m.message.params))
+                    for m in OscPacket(data).messages]
     except Exception:  # python-osc raises ParseError, but hostile bytes reach other errors too
         raise Reject("bad_osc") from None
     if len(msgs) > 64:
@@ -103,6 +111,13 @@ def _decode(data: bytes) -> tuple[list[tuple[str, list[Any]]], int | None]:
 def _f(args: list[Any], n_min: int, n_max: int) -> list[float]:
     if not n_min <= len(args) <= n_max:
         raise Reject("field_count")
+    # the common message: OSC 'f' arguments, all floats; a finite sum means all finite
+    for a in args:
+        if type(a) is not float:
+            break
+    else:
+        if _isfinite(sum(args)):
+            return args
     out = []
     for a in args:
         if isinstance(a, bool) or not isinstance(a, int | float):
@@ -157,46 +172,48 @@ def _v3(v: list[float], scale: float = 1.0) -> tuple[float, float, float]:
     return (v[0] * scale, v[1] * scale, v[2] * scale)
 
 
-def parse_zigsim_osc(data: bytes, t_ns: int = 0, sender: str = "") -> Parsed:
-    def handle(acc: _Acc, address: str, args: list[Any]) -> None:
-        parts = [p for p in address.split("/") if p]
-        if len(parts) < 2 or (len(parts) == 3 and parts[0] != "ZIGSIM") or len(parts) > 3:
-            return
-        kind, uuid = parts[-1], parts[-2]
-        if kind == "quaternion":
-            x, y, z, w = _f(args, 4, 4)
-            acc.quat = (w, x, y, z)
-        elif kind == "accel":
-            acc.accel = _v3(_f(args, 3, 3))
-        elif kind == "gyro":
-            acc.gyro = _v3(_f(args, 3, 3), RAD_TO_DEG)
-        elif parts[0] != "ZIGSIM":
-            return  # a two-part address that is not one of ours
-        acc.device_id = clip_id(uuid)
-        acc.known += 1
+def _handle_zigsim_osc(acc: _Acc, address: str, args: list[Any]) -> None:
+    parts = [p for p in address.split("/") if p]
+    if len(parts) < 2 or (len(parts) == 3 and parts[0] != "ZIGSIM") or len(parts) > 3:
+        return
+    kind, uuid = parts[-1], parts[-2]
+    if kind == "quaternion":
+        x, y, z, w = _f(args, 4, 4)
+        acc.quat = (w, x, y, z)
+    elif kind == "accel":
+        acc.accel = _v3(_f(args, 3, 3))
+    elif kind == "gyro":
+        acc.gyro = _v3(_f(args, 3, 3), RAD_TO_DEG)
+    elif parts[0] != "ZIGSIM":
+        return  # a two-part address that is not one of ours
+    acc.device_id = clip_id(uuid)
+    acc.known += 1
 
-    return _run(data, "zigsim-osc", t_ns, sender, handle)
+
+def parse_zigsim_osc(data: bytes, t_ns: int = 0, sender: str = "") -> Parsed:
+    return _run(data, "zigsim-osc", t_ns, sender, _handle_zigsim_osc)
+
+
+def _handle_sensors2osc(acc: _Acc, address: str, args: list[Any]) -> None:
+    if address in ("/rotationvector", "/gamerotationvector"):
+        v = _f(args, 3, 5)
+        acc.quat = Q.from_vector_part(v[0], v[1], v[2], v[3] if len(v) >= 4 else None)
+    elif address == "/accelerometer":
+        acc.accel = _v3(_f(args, 3, 3), 1.0 / G_MPS2)
+    elif address == "/gyroscope":
+        acc.gyro = _v3(_f(args, 3, 3), RAD_TO_DEG)
+    elif address == "/magneticfield":
+        acc.mag = _v3(_f(args, 3, 3))
+    else:
+        return
+    acc.known += 1
 
 
 def parse_sensors2osc(data: bytes, t_ns: int = 0, sender: str = "") -> Parsed:
-    def handle(acc: _Acc, address: str, args: list[Any]) -> None:
-        if address in ("/rotationvector", "/gamerotationvector"):
-            v = _f(args, 3, 5)
-            acc.quat = Q.from_vector_part(v[0], v[1], v[2], v[3] if len(v) >= 4 else None)
-        elif address == "/accelerometer":
-            acc.accel = _v3(_f(args, 3, 3), 1.0 / G_MPS2)
-        elif address == "/gyroscope":
-            acc.gyro = _v3(_f(args, 3, 3), RAD_TO_DEG)
-        elif address == "/magneticfield":
-            acc.mag = _v3(_f(args, 3, 3))
-        else:
-            return
-        acc.known += 1
-
-    return _run(data, "sensors2osc", t_ns, sender, handle)
+    return _run(data, "sensors2osc", t_ns, sender, _handle_sensors2osc)
 
 
-def parse_gyrosc(data: bytes, t_ns: int = 0, sender: str = "", order: str = "wxyz") -> Parsed:
+def _gyrosc_handler(order: str) -> Any:
     def handle(acc: _Acc, address: str, args: list[Any]) -> None:
         if not address.startswith("/gyrosc/"):
             return
@@ -210,22 +227,32 @@ def parse_gyrosc(data: bytes, t_ns: int = 0, sender: str = "", order: str = "wxy
             acc.accel = _v3(_f(args, 3, 3))
         acc.known += 1  # other /gyrosc/ messages (gyro Euler, buttons, compass) are ignored
 
+    return handle
+
+
+# one handler per order, made once (not a closure per datagram)
+_GYROSC_HANDLERS = {order: _gyrosc_handler(order) for order in QUAT_ORDERS}
+
+
+def parse_gyrosc(data: bytes, t_ns: int = 0, sender: str = "", order: str = "wxyz") -> Parsed:
+    handle = _GYROSC_HANDLERS.get(order) or _gyrosc_handler(order)  # (make_parser checks it)
     return _run(data, "gyrosc", t_ns, sender, handle)
 
 
-def parse_ngimu(data: bytes, t_ns: int = 0, sender: str = "") -> Parsed:
-    def handle(acc: _Acc, address: str, args: list[Any]) -> None:
-        if address == "/quaternion":
-            w, x, y, z = _f(args, 4, 4)
-            acc.quat = (w, x, y, z)
-        elif address == "/sensors":
-            v = _f(args, 9, 10)
-            acc.gyro, acc.accel, acc.mag = _v3(v[0:3]), _v3(v[3:6]), _v3(v[6:9])
-        elif address in ("/euler", "/matrix", "/linear", "/earth", "/altitude", "/battery",
-                         "/temperature", "/humidity", "/magnitudes", "/analogue", "/rssi"):
-            pass
-        else:
-            return
-        acc.known += 1
+def _handle_ngimu(acc: _Acc, address: str, args: list[Any]) -> None:
+    if address == "/quaternion":
+        w, x, y, z = _f(args, 4, 4)
+        acc.quat = (w, x, y, z)
+    elif address == "/sensors":
+        v = _f(args, 9, 10)
+        acc.gyro, acc.accel, acc.mag = _v3(v[0:3]), _v3(v[3:6]), _v3(v[6:9])
+    elif address in ("/euler", "/matrix", "/linear", "/earth", "/altitude", "/battery",
+                     "/temperature", "/humidity", "/magnitudes", "/analogue", "/rssi"):
+        pass
+    else:
+        return
+    acc.known += 1
 
-    return _run(data, "ngimu", t_ns, sender, handle)
+
+def parse_ngimu(data: bytes, t_ns: int = 0, sender: str = "") -> Parsed:
+    return _run(data, "ngimu", t_ns, sender, _handle_ngimu)

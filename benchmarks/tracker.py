@@ -6,8 +6,10 @@
    ``--seconds`` with its send time (ns) in every packet. The bridge (``open_tracker``, format
    auto-detected) publishes each one; we print send->available and arrival->available latency
    (p50/p99), samples lost and the reader thread's CPU share of one core (over the sender's
-   sending time) and per datagram. Baseline in the same run: a bare loop of the same blocking
-   recvfrom + json.loads on the same traffic (the kernel + wake-up + decode floor). On a busy
+   sending time) and per datagram. Baseline in the same run (before and after the bridge): a
+   bare loop of the same blocking recvfrom + json.loads on the same traffic (the kernel +
+   wake-up + decode floor); the floor: the recvfrom alone. Printed: the bridge's own Python
+   cost per datagram (bridge - baseline) and the shares of floor, decode and bridge. On a busy
    machine most of a datagram's CPU is cache refill after the wake-up (the bare loop's
    json.loads costs several times its warm cost), so per-datagram figures vary with the load:
    compare the bridge with the baseline of the same run. ``--sections 1`` runs only this.
@@ -113,10 +115,12 @@ def pct(values: list[float], p: float) -> float:
 
 
 # --- 1. latency, loss, CPU ------------------------------------------------------------------
-def baseline_latency(seconds: float) -> tuple[list[float], float, float]:
+def baseline_latency(seconds: float, decode: bool = True) -> tuple[list[float], float, float]:
     """The same blocking recvfrom the bridge uses (no timeout: one syscall per datagram), then
-    json.loads: the kernel + wake-up + decode floor. CPU is this thread's, over the sender's
-    sending time (the bridge's figure is measured the same way)."""
+    json.loads: the kernel + wake-up + decode floor. ``decode=False``: the recvfrom alone, what
+    any Python receiver on this machine pays before doing anything with a datagram. CPU is
+    this thread's, over the sender's sending time (the bridge's figure is measured the same
+    way)."""
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     rx.bind(("127.0.0.1", 0))
     port = rx.getsockname()[1]
@@ -136,8 +140,11 @@ def baseline_latency(seconds: float) -> tuple[list[float], float, float]:
         data, _ = rx.recvfrom(65536)
         if not data:
             break
-        now = time.time_ns()
-        lat.append((now - json.loads(data)["t_ns"]) / 1000)
+        if decode:
+            now = time.time_ns()
+            lat.append((now - json.loads(data)["t_ns"]) / 1000)
+        else:
+            lat.append(0.0)
     cpu = time.thread_time() - cpu0
     waiter.join()
     rx.close()
@@ -178,6 +185,36 @@ def bridge_run(seconds: float) -> dict[str, float]:
         "cpu_share_wall": cpu / wall, "protocol": st["protocol"],
         "rejected": st["rejected"],
     }
+
+
+def warm_cost(n: int = 20_000) -> tuple[float, float]:
+    """Back to back in one process (caches warm, no socket): the bridge's decode + process +
+    publish per datagram on the sender's packets, and json.loads of the same packets."""
+    from collections import Counter
+
+    from devices.sources import Channel
+    from devices.tracker import Tracker
+
+    pkts = []
+    for k in range(n):
+        w, x, y, z = motion(k * 0.001)
+        pkts.append(json.dumps({"t_ns": 10**18 + k * 10**6, "seq": k, "w": w, "x": x, "y": y,
+                                "z": z}).encode())
+    cfg = TrackerConfig(accept_unpaired=True)
+    tracker = Tracker("none", config=cfg)
+    ch = Channel("udp", "json", cfg)
+    rejects: Counter[str] = Counter()
+    sink = tracker._on_sample
+    t = time.thread_time()
+    for k, d in enumerate(pkts):
+        for smp in ch.feed(d, k, "bench", rejects):
+            sink(smp)
+    bridge = (time.thread_time() - t) / n
+    assert tracker.accepted == n, (tracker.accepted, rejects)
+    t = time.thread_time()
+    for d in pkts:
+        json.loads(d)
+    return bridge, (time.thread_time() - t) / n
 
 
 # --- 2. parser throughput -------------------------------------------------------------------
@@ -291,12 +328,23 @@ def main() -> int:
     print(f"machine: {os.cpu_count()} cores, load average {load:.1f} at start")
     if "1" in args.sections:
         print(f"\n1. 1 kHz over loopback for {args.seconds:.0f} s")
-        base, base_cpu, base_pkt = baseline_latency(min(args.seconds, 3.0))
-        b50, b99 = statistics.median(base), pct(base, 99)
-        print(f"   baseline (bare blocking recvfrom + json.loads): send->received p50 "
-              f"{b50:7.1f} us  p99 {b99:7.1f} us, CPU {100 * base_cpu:.2f} % of a core "
-              f"({1e6 * base_pkt:.1f} us per datagram)")
+        # The baseline runs before and after the bridge (load on a shared machine drifts);
+        # the floor (recvfrom alone) once before.
+        base_s = min(args.seconds, 3.0) / 2
+        _, floor_cpu, floor_pkt = baseline_latency(base_s, decode=False)
+        base_a, cpu_a, pkt_a = baseline_latency(base_s)
         r = bridge_run(args.seconds)
+        base_b, cpu_b, pkt_b = baseline_latency(base_s)
+        base = base_a + base_b
+        base_cpu, base_pkt = (cpu_a + cpu_b) / 2, (pkt_a + pkt_b) / 2
+        b50, b99 = statistics.median(base), pct(base, 99)
+        print(f"   floor (bare blocking recvfrom, nothing else): CPU {100 * floor_cpu:.2f} % of a "
+              f"core ({1e6 * floor_pkt:.1f} us per datagram)   <- the kernel's wake-up and "
+              "one syscall, what any Python receiver here pays")
+        print(f"   baseline (bare blocking recvfrom + json.loads), before / after the bridge: "
+              f"CPU {100 * cpu_a:.2f} / {100 * cpu_b:.2f} % of a core, mean "
+              f"{1e6 * base_pkt:.1f} us per datagram; send->received p50 {b50:7.1f} us  "
+              f"p99 {b99:7.1f} us")
         print(f"   bridge ({r['protocol']}):   send->available p50 {r['send_p50_us']:7.1f} us  "
               f"p99 {r['send_p99_us']:7.1f} us  ({r['send_p50_us'] / b50:.2f}x / "
               f"{r['send_p99_us'] / b99:.2f}x baseline)")
@@ -306,9 +354,23 @@ def main() -> int:
         print(f"   samples sent {r['sent']}, published {r['published']}, lost {r['lost']} "
               f"(goal 0); rejected {r['rejected']}")
         print(f"   bridge thread CPU: {100 * r['cpu_share']:.2f} % of one core (goal < 5 %), "
-              f"{r['cpu_share'] / base_cpu:.2f}x the bare receive loop; "
+              f"{r['cpu_share'] / base_cpu:.2f}x the baseline, "
+              f"{r['cpu_share'] / floor_cpu:.2f}x the floor; "
               f"{1e6 * r['cpu_per_packet_s']:.1f} us per datagram "
               f"({100 * r['cpu_share_wall']:.2f} % over the whole run incl. start-up)")
+        own_us = 1e6 * (r["cpu_per_packet_s"] - base_pkt)
+        print(f"   the bridge's own Python cost (bridge - baseline): {own_us:.1f} us per "
+              f"datagram = {own_us / 10:.2f} % of a core at 1 kHz; beyond the floor: "
+              f"{1e6 * (r['cpu_per_packet_s'] - floor_pkt):.1f} us "
+              f"({1e6 * (r['cpu_per_packet_s'] - floor_pkt) / 10:.2f} %)")
+        warm_bridge, warm_json = warm_cost()
+        print(f"   warm, back to back in one process: bridge decode + process + publish "
+              f"{1e6 * warm_bridge:.1f} us, json.loads {1e6 * warm_json:.1f} us per datagram "
+              "(at 1 kHz the thread sleeps between datagrams and each one starts cold)")
+        print(f"   of the bridge's {100 * r['cpu_share']:.2f} %: {100 * floor_cpu:.2f} % floor "
+              f"(kernel + wake-up), {100 * (base_cpu - floor_cpu):.2f} % a bare json.loads, "
+              f"{own_us / 10:.2f} % the rest of the bridge; the baseline alone is "
+              f"{base_cpu / 0.05:.2f}x the 5 % goal")
 
     if "2" in args.sections:
         print("\n2. parser throughput, packets/s on one core")

@@ -29,10 +29,18 @@ from devices.samples import DeviceSample, Quat
 CLOCK_RESET_NS = 2_000_000_000
 
 
-@dataclass(frozen=True, slots=True)
+_object_setattr = object.__setattr__
+
+
+@dataclass(frozen=True, init=False)
 class Orientation:
     t_ns: int
     quat_wxyz: Quat
+
+    def __init__(self, t_ns: int, quat_wxyz: Quat) -> None:
+        # one call per sample instead of the generated frozen __init__'s two (see
+        # DeviceSample); still frozen
+        _object_setattr(self, "__dict__", {"t_ns": t_ns, "quat_wxyz": quat_wxyz})
 
 
 def _alpha(cutoff_hz: float, dt_s: float) -> float:

@@ -51,7 +51,10 @@ DEVICE_SAMPLE_JSON_SCHEMA: dict[str, Any] = {
 }
 
 
-@dataclass(frozen=True, slots=True)
+_object_setattr = object.__setattr__
+
+
+@dataclass(frozen=True, init=False)
 class DeviceSample:
     t_ns: int
     sender: str
@@ -63,6 +66,18 @@ class DeviceSample:
     gyro_dps: Vec3 | None = None
     mag_ut: Vec3 | None = None
     fused: bool = False
+
+    def __init__(self, t_ns: int, sender: str, protocol: str, device_t_ns: int | None = None,
+                 device_id: str | None = None, quat_wxyz: Quat | None = None,
+                 accel_g: Vec3 | None = None, gyro_dps: Vec3 | None = None,
+                 mag_ut: Vec3 | None = None, fused: bool = False) -> None:
+        # The generated frozen __init__ makes one object.__setattr__ call per field; a sample
+        # is made per datagram at 1 kHz, so all ten fields go in with one call (the instance
+        # dict, set whole). Still frozen: assigning a field raises FrozenInstanceError.
+        _object_setattr(self, "__dict__", {
+            "t_ns": t_ns, "sender": sender, "protocol": protocol, "device_t_ns": device_t_ns,
+            "device_id": device_id, "quat_wxyz": quat_wxyz, "accel_g": accel_g,
+            "gyro_dps": gyro_dps, "mag_ut": mag_ut, "fused": fused})
 
     @property
     def has_raw(self) -> bool:

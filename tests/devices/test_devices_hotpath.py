@@ -194,3 +194,31 @@ def test_osc_message_fast_paths_agree_with_python_osc_packets():
     assert osc.parse_gyrosc(cases[4], 5, "a").rejects == ["non_finite"]
     assert osc.parse_gyrosc(b"/gyrosc/quat\x00\x00\x00\x00,ffff\x00\x00\x00", 5,
                             "a").rejects == ["bad_osc"]  # arguments missing
+
+
+def test_device_sample_stays_a_frozen_dataclass_record_with_its_one_call_init():
+    """DeviceSample sets its instance dict in one call instead of one setattr per field: its
+    __init__ must take exactly the dataclass fields, with their defaults, and stay frozen."""
+    import dataclasses
+    import inspect
+
+    fields = dataclasses.fields(DeviceSample)
+    params = list(inspect.signature(DeviceSample.__init__).parameters.values())[1:]
+    assert [p.name for p in params] == [f.name for f in fields]
+    assert [p.default for p in params] == [
+        inspect.Parameter.empty if f.default is dataclasses.MISSING else f.default
+        for f in fields]
+    values = dict(t_ns=1, sender="a", protocol="p", device_t_ns=2, device_id="d",
+                  quat_wxyz=(1.0, 0.0, 0.0, 0.0), accel_g=(0.0, 0.0, 1.0),
+                  gyro_dps=(1.0, 2.0, 3.0), mag_ut=(4.0, 5.0, 6.0), fused=True)
+    s = DeviceSample(**values)
+    assert dataclasses.asdict(s) == values and vars(s) == values
+    assert s == DeviceSample(*values.values()) and hash(s) == hash(DeviceSample(**values))
+    assert dataclasses.replace(s, fused=False).fused is False and s.fused is True
+    try:
+        s.t_ns = 5  # type: ignore[misc]
+    except dataclasses.FrozenInstanceError:
+        pass
+    else:
+        raise AssertionError("DeviceSample must stay frozen")
+    assert s.t_ns == 1

@@ -44,6 +44,7 @@ from devices import open_tracker
 from devices.config import TrackerConfig
 from devices.examples import encode, motion
 from devices.parsers import PROTOCOLS, make_parser
+from devices.samples import DeviceSample
 
 
 # --- helper processes -----------------------------------------------------------------------
@@ -154,14 +155,11 @@ def baseline_latency(seconds: float, decode: bool = True) -> tuple[list[float], 
 
 def bridge_run(seconds: float) -> dict[str, float]:
     cfg = TrackerConfig(accept_unpaired=True)
-    send_lat: list[float] = []
-    arrival_lat: list[float] = []
-    seen: set[int] = set()
+    published: list[tuple[DeviceSample, int]] = []
+    keep = published.append
 
-    def hook(s, o, published_ns):  # reader thread: keep it to a few appends
-        send_lat.append(published_ns - (s.device_t_ns or 0))
-        arrival_lat.append(published_ns - s.t_ns)
-        seen.add(s.device_t_ns)
+    def hook(s, o, published_ns):  # reader thread: one append, like the baseline's per packet
+        keep((s, published_ns))
 
     with open_tracker("udp:127.0.0.1:0", config=cfg, on_publish=hook) as t:
         cpu0 = t.stats["cpu_s"] or 0.0
@@ -174,6 +172,9 @@ def bridge_run(seconds: float) -> dict[str, float]:
         cpu = (st["cpu_s"] or 0.0) - cpu0
     sent = json.loads(out)["sent"]
     elapsed = json.loads(out)["elapsed_s"]
+    send_lat = [ns - (s.device_t_ns or 0) for s, ns in published]
+    arrival_lat = [ns - s.t_ns for s, ns in published]
+    seen = {s.device_t_ns for s, _ in published}
     return {
         "sent": sent, "published": len(seen), "lost": sent - len(seen),
         "send_p50_us": statistics.median(send_lat) / 1000,

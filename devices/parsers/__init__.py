@@ -76,9 +76,10 @@ class ProtocolSpec:
 def _dgram(name: str, fn: Callable[..., Parsed], ordered: bool = False
            ) -> Callable[[str, ParserOptions], Parser]:
     def build(transport: str, opts: ParserOptions) -> Parser:
-        if ordered:
-            order = opts.order or "wxyz"
-            return FnParser(name, functools.partial(fn, order=order))  # C-level: no extra frame
+        if ordered and opts.order not in (None, "wxyz"):  # "wxyz" is the function's default
+            # C-level, no extra frame (a partial with a keyword builds a dict per call, so
+            # the default order calls the function itself)
+            return FnParser(name, functools.partial(fn, order=opts.order))
         return FnParser(name, fn)
     return build
 
@@ -107,6 +108,8 @@ def _json_lines_build(transport: str, opts: ParserOptions) -> Parser:
 
     if transport == "serial":
         return GuardedParser(text.LineParser("json", line, stream=True))
+    if order == "wxyz":  # parse_plain_json's default: no partial (see _dgram)
+        return FnParser("json", jsonfmt.parse_plain_json)
     return FnParser("json", functools.partial(jsonfmt.parse_plain_json, order=order))
 
 

@@ -90,6 +90,11 @@ def unwrap_part(name: str, mesh: trimesh.Trimesh, base_rgb: tuple[float, float, 
     w1 = np.clip((f11 * d20 - f01 * d21) / fden, 0, 1)
     w2 = np.clip((f00 * d21 - f01 * d20) / fden, 0, 1)
     w0 = np.clip(1 - w1 - w2, 0, 1)
+    # A texel centre just outside its face's uv triangle (the raster covers edge pixels)
+    # clips to w1 + w2 > 1; renormalised, its point stays on the face instead of off the
+    # surface (on a 64 px icosphere atlas 11 % of the texels were up to 19 % of the radius out)
+    w_sum = w0 + w1 + w2
+    w0, w1, w2 = w0 / w_sum, w1 / w_sum, w2 / w_sum
     tri = verts[faces]  # (F, 3, 3)
     pos = (w0[:, None] * tri[fidx, 0] + w1[:, None] * tri[fidx, 1]
            + w2[:, None] * tri[fidx, 2])

@@ -49,8 +49,9 @@ def test_label_circle_formula() -> None:
 def test_label_circle_random_pairs_hold_both() -> None:
     rng = np.random.default_rng(3)
     for _ in range(500):
-        p = Circle(*rng.uniform(0, 640, 2), rng.uniform(3, 80))
-        h = Circle(*rng.uniform(0, 640, 2), rng.uniform(3, 120))
+        px, py, hx, hy = (float(x) for x in rng.uniform(0, 640, 4))
+        p = Circle(px, py, float(rng.uniform(3, 80)))
+        h = Circle(hx, hy, float(rng.uniform(3, 120)))
         lab = label_circle(p, h)
         assert lab.contains(p, 1e-6) and lab.contains(h, 1e-6)
         assert lab.r <= max(p.r, h.r) + np.hypot(p.cx - h.cx, p.cy - h.cy) / 2 + p.r + 1e-9

@@ -47,7 +47,7 @@ def _views(n: int) -> list[np.ndarray]:
 
 
 @pytest.fixture
-def baked(gl):  # type: ignore[no-untyped-def]
+def baked(gl):
     meshes = _scene()
     k = CameraIntrinsics.from_fov(320, 240, 45.0)
     parts = [unwrap_part("slab", meshes[0], BLUE, 64), unwrap_part("cube", meshes[1], RED, 64)]
@@ -66,7 +66,7 @@ def baked(gl):  # type: ignore[no-untyped-def]
     return parts, baker
 
 
-def test_colours_match_truth_and_hidden_faces_do_not_leak(baked) -> None:  # type: ignore[no-untyped-def]
+def test_colours_match_truth_and_hidden_faces_do_not_leak(baked) -> None:
     parts, baker = baked
     textures = baker.finish()
     for part, tex, truth in zip(parts, textures, (BLUE, RED), strict=True):
@@ -80,7 +80,7 @@ def test_colours_match_truth_and_hidden_faces_do_not_leak(baked) -> None:  # typ
         assert (texels[:, 1] > 200).sum() == 0
 
 
-def test_coverage_and_no_black_holes(baked) -> None:  # type: ignore[no-untyped-def]
+def test_coverage_and_no_black_holes(baked) -> None:
     _, baker = baked
     cov = baker.coverage()
     assert cov[0] > 0.7  # the slab is seen from everywhere
@@ -95,7 +95,7 @@ def test_part_never_seen_keeps_its_base_colour() -> None:
     assert tuple(tex[5, 5]) == tuple(np.round(np.array(RED) * 255).astype(np.uint8))
 
 
-def test_baked_texture_survives_glb_round_trip(baked) -> None:  # type: ignore[no-untyped-def]
+def test_baked_texture_survives_glb_round_trip(baked) -> None:
     import io
 
     parts, baker = baked
@@ -111,3 +111,57 @@ def test_baked_texture_survives_glb_round_trip(baked) -> None:  # type: ignore[n
     rows = np.clip(((1 - uv[:, 1]) * img.shape[0]).astype(int), 0, img.shape[0] - 1)
     sampled = np.median(img[rows, cols].astype(float), axis=0)
     assert np.abs(sampled - np.array(RED) * 255).max() < 30
+
+
+def test_view_weights_follow_the_camera_frame_definition(gl) -> None:
+    """The baker tests the view angle in the model frame with expanded per-texel constants;
+    its weights must be those of the plain definition: project each texel, keep it when in
+    the image, on the rendered depth and off the hand, and weigh it by cos^2 of the angle
+    between its normal and the ray to the camera."""
+    from extractor.output.texture import MIN_COS
+
+    meshes = _scene()
+    k = CameraIntrinsics.from_fov(320, 240, 45.0)
+    parts = [unwrap_part("slab", meshes[0], BLUE, 48), unwrap_part("cube", meshes[1], RED, 48)]
+    renderer = PartRenderer(gl, [MeshPart(m.vertices, m.faces, c) for m, c in
+                                 zip(meshes, (BLUE, RED), strict=True)], k.width, k.height)
+    baker = TextureBaker(parts)
+    want = [np.zeros(len(p.texel_pos)) for p in parts]
+    hand = np.zeros((k.height, k.width), bool)
+    hand[90:150, 130:170] = True
+    for T in _views(7):
+        out = renderer.render(k, T, light=FLAT)
+        assert out.color is not None and out.depth_m is not None
+        baker.add_view(out.color, k, T, out.depth_m, exclude=hand)
+        R, t = T[:3, :3], T[:3, 3]
+        for part, w in zip(parts, want, strict=True):
+            pc = part.texel_pos @ R.T + t
+            z = pc[:, 2]
+            u = np.round(k.fx * pc[:, 0] / z + k.cx).astype(int)
+            v = np.round(k.fy * pc[:, 1] / z + k.cy).astype(int)
+            inside = (z > 0) & (u >= 0) & (u < k.width) & (v >= 0) & (v < k.height)
+            for j in np.flatnonzero(inside):
+                d = out.depth_m[v[j], u[j]]
+                if d <= 0 or abs(d - z[j]) >= 0.004 + 0.01 * z[j] or hand[v[j], u[j]]:
+                    continue
+                n_cam = R @ part.texel_normal[j]
+                cos = abs(float(n_cam @ (-pc[j]))) / float(np.linalg.norm(pc[j]))
+                if cos > MIN_COS:
+                    w[j] += cos * cos
+    renderer.release()
+    for got, ref in zip(baker._w, want, strict=True):
+        assert ref.sum() > 0
+        np.testing.assert_array_equal(got > 0, ref > 0)
+        np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)
+
+
+def test_texel_samples_lie_on_the_surface() -> None:
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.03)
+    part = unwrap_part("ball", mesh, BLUE, 64)
+    assert len(part.texel_pos) > 0.3 * 64 * 64  # the charts cover much of the atlas
+    # every sample sits on a face (the sphere's flat facets: at most the facet's sag inside)
+    r = np.linalg.norm(part.texel_pos, axis=1)
+    assert r.max() <= 0.03 + 1e-9 and r.min() > 0.03 * 0.95
+    # and carries that face's normal: radial on a sphere, to within the facet size
+    radial = part.texel_pos / r[:, None]
+    assert np.abs((part.texel_normal * radial).sum(1)).min() > 0.95

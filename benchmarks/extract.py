@@ -25,6 +25,9 @@ of each stage's share of the total. ``--breakdown`` adds the time inside the sta
 the pieces that dominate them (registration, hand-model fits and segmentation, tracking
 steps, pose renders, texture baking, package writing), measured by wrapping those functions
 in this process (no source is changed; a piece that is renamed is reported missing).
+``--bake`` times texture baking on each video's true poses against the plain reference
+implementation kept here (same process, interleaved), with the largest relative difference
+of their texel weights and the texels only one of them saw.
 """
 
 from __future__ import annotations
@@ -42,10 +45,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from extractor.geometry.model import load_model  # noqa: E402
+from extractor.output.texture import TextureBaker, unwrap_part  # noqa: E402
 from extractor.pipeline.evaluate import Truth, score  # noqa: E402
 from extractor.pipeline.run import ExtractOptions, extract  # noqa: E402
+from extractor.render.renderer import MeshPart, PartRenderer  # noqa: E402
 from extractor.synth.generate import SynthSettings, generate, unpack_masks  # noqa: E402
-from extractor.vision.camera import load_intrinsics  # noqa: E402
+from extractor.vision.camera import Intrinsics, load_intrinsics  # noqa: E402
 from extractor.vision.silhouette import (  # noqa: E402
     mask_iou,
     render_mask,
@@ -211,6 +216,104 @@ def run_one(name: str, model_path: Path, video_dir: Path, out_dir: Path,
     return out_row
 
 
+def _reference_add_view(baker: TextureBaker, rgb: np.ndarray, k: Intrinsics, T: np.ndarray,
+                        depth_m: np.ndarray, exclude: np.ndarray, present: list[bool]) -> None:
+    """The plain definition of one view's votes (the baker before it was tuned): every texel
+    projected in camera axes, kept in the image, on the depth and off the hand, weighed by
+    cos^2 of its view angle."""
+    from extractor.output.texture import MIN_COS
+
+    h, w = depth_m.shape
+    R, t = T[:3, :3], T[:3, 3]
+    img = rgb.astype(np.float64)
+    for i, part in enumerate(baker.parts):
+        if not present[i]:
+            continue
+        pc = part.texel_pos @ R.T + t
+        z = pc[:, 2]
+        ok = z > 1e-6
+        zs = np.where(ok, z, 1)
+        ui = np.round(np.where(ok, k.fx * pc[:, 0] / zs + k.cx, -1)).astype(np.int64)
+        vi = np.round(np.where(ok, k.fy * pc[:, 1] / zs + k.cy, -1)).astype(np.int64)
+        ok &= (ui >= 0) & (ui < w) & (vi >= 0) & (vi < h)
+        idx = np.flatnonzero(ok)
+        uu, vv = ui[idx], vi[idx]
+        d = depth_m[vv, uu]
+        keep = (d > 0) & (np.abs(d - z[idx]) < 0.004 + 0.01 * z[idx]) & ~exclude[vv, uu]
+        n_cam = part.texel_normal[idx] @ R.T
+        view = -pc[idx] / np.linalg.norm(pc[idx], axis=1, keepdims=True)
+        cos = np.abs((n_cam * view).sum(1))
+        keep &= cos > MIN_COS
+        idx, uu, vv, cos = idx[keep], uu[keep], vv[keep], cos[keep]
+        baker._acc[i][idx] += img[vv, uu] * (cos * cos)[:, None]
+        baker._w[i][idx] += cos * cos
+
+
+def bake_vs_reference(model_path: Path, video_dir: Path, n_views: int = 24,
+                      repeats: int = 3) -> dict[str, object]:
+    """Texture baking on the TRUE poses, part presence and hand masks of ``n_views`` frames:
+    the baker's time per view against the plain reference in the same process (interleaved,
+    best of ``repeats``), and the largest difference of their texel weights."""
+    import cv2
+    import moderngl
+
+    truth = json.loads((video_dir / "truth.json").read_text())
+    frames = np.load(video_dir / "truth_frames.npz")
+    k = load_intrinsics(video_dir / "intrinsics.json")
+    model = load_model(model_path)
+    order = [str(p) for p in frames["part_ids"]]
+    ctx = moderngl.create_standalone_context(backend="egl", require=330)  # type: ignore[arg-type]
+    views = []
+    try:
+        r = PartRenderer(ctx, [MeshPart(np.asarray(p.mesh.vertices), np.asarray(p.mesh.faces),
+                                        name=p.id) for p in model.parts], k.width, k.height)
+        with FrameStore(video_dir / "video.mp4") as store:
+            for f in np.linspace(0, truth["n_frames"] - 1, n_views).astype(int):
+                T = np.asarray(truth["poses"][f], float)
+                present = [bool(frames["part_in_place"][f, order.index(p.id)])
+                           for p in model.parts]
+                out = r.render(k, T, visible=np.array(present))
+                assert out.depth_m is not None
+                views.append((cv2.cvtColor(store[f], cv2.COLOR_BGR2RGB), T, out.depth_m,
+                              unpack_masks(frames["hand_masks"][f], truth["width"]), present))
+        r.release()
+    finally:
+        ctx.release()
+    t0 = time.perf_counter()
+    parts = [unwrap_part(p.id, p.mesh, (0.5, 0.5, 0.5), 256) for p in model.parts]
+    unwrap_s = time.perf_counter() - t0
+    best = {"baker": float("inf"), "reference": float("inf")}
+    bakers: dict[str, TextureBaker] = {}
+    for _ in range(repeats):
+        for name in best:
+            b = TextureBaker(parts)
+            t0 = time.perf_counter()
+            for rgb, T, depth, hand, present in views:
+                if name == "baker":
+                    b.add_view(rgb, k, T, depth, exclude=hand, present=present)
+                else:
+                    _reference_add_view(b, rgb, k, T, depth, hand, present)
+            best[name] = min(best[name], time.perf_counter() - t0)
+            bakers[name] = b
+    t0 = time.perf_counter()
+    bakers["baker"].finish()
+    finish_s = time.perf_counter() - t0
+    # relative: the true poses in truth.json are rotations to ~1e-7 only, and the baker's
+    # model-frame view angle takes R as a rotation, so the weights agree to about that
+    dw = max(float((np.abs(a - c) / np.maximum(c, 1e-12)).max())
+             for a, c in zip(bakers["baker"]._w, bakers["reference"]._w, strict=True))
+    flips = sum(int(((a > 0) != (c > 0)).sum())
+                for a, c in zip(bakers["baker"]._w, bakers["reference"]._w, strict=True))
+    return {"video": video_dir.name, "views": n_views,
+            "texels": sum(len(p.texel_pos) for p in parts),
+            "unwrap_s": round(unwrap_s, 3),
+            "add_view_ms": round(1e3 * best["baker"] / n_views, 2),
+            "reference_add_view_ms": round(1e3 * best["reference"] / n_views, 2),
+            "add_view_vs_reference": round(best["baker"] / best["reference"], 3),
+            "inpaint_s": round(finish_s, 3), "max_relative_weight_difference": float(f"{dw:.2g}"),
+            "texels_seen_by_one_only": flips}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, nargs="*", default=[11, 12])
@@ -220,6 +323,9 @@ def main() -> int:
     ap.add_argument("--keep", type=Path, help="keep videos and packages here")
     ap.add_argument("--breakdown", action="store_true",
                     help="also time the pieces inside the stages (see the module docstring)")
+    ap.add_argument("--bake", action="store_true",
+                    help="also time texture baking on the true poses of each video against "
+                         "the plain reference implementation, in the same process")
     args = ap.parse_args()
     root = args.keep or Path(tempfile.mkdtemp(prefix="stepmirror-bench-"))
     root.mkdir(parents=True, exist_ok=True)
@@ -247,6 +353,8 @@ def main() -> int:
                 print(f"    {piece:<34} {row['s']:7.2f} s  {row['calls']:5d} x "
                       f"{row['ms_each']:7.2f} ms  = {row['over_duration']:.3f}x duration",
                       flush=True)
+        if args.bake:
+            print("  bake: " + json.dumps(bake_vs_reference(model_path, d)), flush=True)
         if not r["exact"]:
             print(f"  got  {r['got']}\n  want {r['want']}", flush=True)
     sizes = [len(r["want"]) for r in results]  # type: ignore[arg-type]

@@ -29,6 +29,7 @@ from extractor.output.labels import (
     crop_circle,
     enclosing_circle,
     label_circle,
+    mask_stats,
     stabilise,
 )
 
@@ -52,16 +53,29 @@ class LabelClip:
 
 
 def cut_label_clip(frames: Sequence[int], part_mask: Callable[[int], np.ndarray],
-                   hand_mask: Callable[[int], np.ndarray],
+                   hand_mask: Callable[[int], np.ndarray] | None,
                    read_frame: Callable[[int], np.ndarray], out_path: Path, fps: float,
                    out_px: int = 256, window: int = 15, min_hand_px: int = 50,
-                   max_frames: int = 450, keep_share: float = 0.97) -> LabelClip | None:
+                   max_frames: int = 450, keep_share: float = 0.97,
+                   hand_stats: Callable[[int], tuple[int, Circle | None]] | None = None
+                   ) -> LabelClip | None:
     """The label of one step; None when the part is never in view.
 
     ``part_mask(i)``/``hand_mask(i)``: boolean masks of source frame ``i`` (hand mask includes
-    tools); ``read_frame(i)``: its RGB image. Frames beyond ``max_frames`` are subsampled so a
-    long step makes a watchable, bounded clip.
+    tools); ``read_frame(i)``: its RGB image. ``hand_stats(i)``, when given, replaces
+    ``hand_mask``: the ``mask_stats`` of frame ``i``'s hand mask, kept from an earlier pass
+    (segmenting the hands again was half the label time). Frames beyond ``max_frames`` are
+    subsampled so a long step makes a watchable, bounded clip.
     """
+    if hand_stats is None and hand_mask is None:
+        raise ValueError("cut_label_clip needs hand_mask or hand_stats")
+    mask_of = hand_mask
+
+    def stats_of(i: int) -> tuple[int, Circle | None]:
+        if hand_stats is not None:
+            return hand_stats(i)
+        assert mask_of is not None
+        return mask_stats(mask_of(i))
     frames = list(frames)
     if len(frames) > max_frames:
         pick = np.linspace(0, len(frames) - 1, max_frames).round().astype(int)
@@ -71,10 +85,8 @@ def cut_label_clip(frames: Sequence[int], part_mask: Callable[[int], np.ndarray]
     hand_px: list[int] = []
     hand_circle: dict[int, Circle | None] = {}
     for i in frames:
-        hm = hand_mask(i)
-        n = int(np.count_nonzero(hm))
+        n, hand_circle[i] = stats_of(i)
         hand_px.append(n)
-        hand_circle[i] = enclosing_circle(hm) if n else None
     keep = action_frames(hand_px, min_hand_px)
     kept = [i for i, k in zip(frames, keep, strict=True) if k] or frames
     part_c: list[Circle | None] = []

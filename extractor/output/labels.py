@@ -44,6 +44,14 @@ def enclosing_circle(mask: np.ndarray) -> Circle | None:
     return Circle(float(cx), float(cy), float(r) + 0.5)
 
 
+def mask_stats(mask: np.ndarray) -> tuple[int, Circle | None]:
+    """What a label needs of a hand-and-tool mask: its pixel count (the action mask) and its
+    enclosing circle. A few bytes per frame, so the backward pass, which segments every frame
+    anyway, can keep them for the labels instead of the labels segmenting the frames again."""
+    n = int(np.count_nonzero(mask))
+    return n, enclosing_circle(mask) if n else None
+
+
 def label_circle(part: Circle, hands: Circle | None) -> Circle:
     """The label circle from the part circle and the merged hands-and-tools circle."""
     if hands is None:

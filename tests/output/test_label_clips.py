@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 
 from extractor.output.clips import cut_label_clip
+from extractor.output.labels import mask_stats
 
 H, W, N = 180, 320, 40
 
@@ -68,3 +69,15 @@ def test_no_hands_keeps_every_frame_and_missing_part_gives_none(tmp_path: Path) 
     assert clip is not None and clip.frames == tuple(range(10))
     assert cut_label_clip(range(10), lambda i: empty, _hand, _frame, tmp_path / "b.mp4",
                           30) is None
+
+
+def test_kept_hand_stats_give_the_same_label_as_the_masks(tmp_path: Path) -> None:
+    """A pass that kept each frame's mask_stats spares the labels the hand masks."""
+    kept = {i: mask_stats(_hand(i)) for i in range(N)}
+    a = cut_label_clip(range(N), _part, _hand, _frame, tmp_path / "a.mp4", fps=30, out_px=96)
+    b = cut_label_clip(range(N), _part, None, _frame, tmp_path / "b.mp4", fps=30, out_px=96,
+                       hand_stats=kept.__getitem__)
+    assert a is not None and b is not None
+    assert (a.frames, a.circles, a.hand_circles) == (b.frames, b.circles, b.hand_circles)
+    assert a.path.read_bytes() == b.path.read_bytes()
+    assert mask_stats(np.zeros((H, W), bool)) == (0, None)

@@ -51,6 +51,7 @@ class Tracker:
             config = load_config(config)
         self.config = config
         self.processor = Processor(config)
+        self._process = self.processor.process
         self.on_publish = on_publish  # (sample, orientation, published_ns), reader thread
         self.on_raw = on_raw  # every decoded sample before processing, reader thread
         self._latest: Orientation | None = None
@@ -81,7 +82,7 @@ class Tracker:
             self.on_raw(s)
         if s.quat_wxyz is None:
             return  # raw sensors between orientations (logged, nothing to show)
-        result = self.processor.process(s)
+        result = self._process(s)
         if result.__class__ is str:  # a reject reason (an attribute load, not a call)
             self._proc_rejects[result] = self._proc_rejects.get(result, 0) + 1
             return

@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from devices.samples import DeviceSample, Quat, Vec3
+from devices.samples import MAX_ID_CHARS, DeviceSample, Quat, Vec3
 
 MAX_DATAGRAM_BYTES = 65_536
 MAX_JSON_BYTES = 16_384  # a ZIG SIM packet with every sensor on is about 2 KB
@@ -100,4 +100,4 @@ def vec3(vals: list[float], scale: float = 1.0) -> Vec3:
 
 
 def clip_id(s: str) -> str:
-    return s[:128]
+    return s[:MAX_ID_CHARS]

@@ -34,7 +34,7 @@ from devices.parsers.base import (
     num,
     reorder,
 )
-from devices.samples import DeviceSample, Quat
+from devices.samples import MAX_ID_CHARS, DeviceSample, Quat
 
 _isfinite = math.isfinite
 _ZIG_TS = re.compile(
@@ -207,7 +207,29 @@ def parse_sensagram(data: bytes, t_ns: int = 0, sender: str = "") -> Parsed:
 
 def parse_plain_json(data: bytes, t_ns: int = 0, sender: str = "", order: str = "wxyz"
                      ) -> Parsed:
-    out = Parsed()
+    # The common datagram, one object with four float fields and an integer t_ns, nothing
+    # around it, is decoded in this one frame: at 1 kHz the reader sleeps between datagrams,
+    # each one starts cold and every extra frame it touches costs. Anything else (or anything
+    # the fast path doubts) goes the checked way, which gives the same result for these.
+    if (data[:1] == b"{" and data[-1:] == b"}" and len(data) <= MAX_JSON_BYTES
+            and data[1:2] != b"\x00"):
+        try:
+            obj, end = _scan_once(data.decode(), 0)
+        except Exception:  # bad JSON or UTF-8: the checked path says which reject it is
+            end = -1
+        if end == len(data) and type(obj) is dict:  # (a non-ASCII text is shorter: checked)
+            w, x, y, z = obj.get("w"), obj.get("x"), obj.get("y"), obj.get("z")
+            dev_t = obj.get("t_ns")
+            if (type(w) is float and type(x) is float and type(y) is float
+                    and type(z) is float and _isfinite(w + x + y + z) and type(dev_t) is int):
+                dev_id = obj.get("id")
+                dev_id = dev_id[:MAX_ID_CHARS] if type(dev_id) is str else None  # = clip_id
+                return Parsed([DeviceSample(t_ns, sender, "json", dev_t, dev_id, (w, x, y, z))],
+                              [])
+    return _parse_plain_json_checked(data, t_ns, sender, order)
+
+
+def _parse_plain_json_checked(data: bytes, t_ns: int, sender: str, order: str) -> Parsed:
     try:
         obj = _load(data)
         if not isinstance(obj, dict):
@@ -231,9 +253,8 @@ def parse_plain_json(data: bytes, t_ns: int = 0, sender: str = "", order: str = 
         dev_id = obj.get("id")
         dev_id = clip_id(dev_id) if type(dev_id) is str else None
         # positional: t_ns, sender, protocol, device_t_ns, device_id, quat_wxyz
-        out.samples.append(DeviceSample(t_ns, sender, "json", dev_t, dev_id, q))
+        return Parsed([DeviceSample(t_ns, sender, "json", dev_t, dev_id, q)], [])
     except Reject as r:
-        out.rejects.append(r.reason)
+        return Parsed(rejects=[r.reason])
     except (OverflowError, ValueError):
-        out.rejects.append("not_a_number")
-    return out
+        return Parsed(rejects=["not_a_number"])

@@ -222,3 +222,25 @@ def test_device_sample_stays_a_frozen_dataclass_record_with_its_one_call_init():
     else:
         raise AssertionError("DeviceSample must stay frozen")
     assert s.t_ns == 1
+
+
+_JSON_VALUE = st.one_of(st.floats(allow_nan=True), st.integers(-10**20, 10**20), st.booleans(),
+                        st.none(), st.text(max_size=140), st.lists(st.floats(), max_size=4))
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.dictionaries(st.sampled_from(["w", "x", "y", "z", "t_ns", "t", "id", "quat", "seq",
+                                        "é"]), _JSON_VALUE, max_size=8),
+       st.sampled_from(["", " ", "\n", "x"]), st.sampled_from(["", " ", "\n", "}"]),
+       st.booleans())
+def test_plain_json_fast_path_agrees_with_the_checked_path(obj, before, after, ascii_only):
+    """parse_plain_json decodes the common datagram in one frame and sends everything else to
+    the checked path: on any object, padding or trailing bytes both give the same result."""
+    for k in ("w", "x", "y", "z"):  # mostly the common shape, so the fast path is exercised
+        obj.setdefault(k, 0.5)
+    text = json.dumps(obj, ensure_ascii=ascii_only)
+    for data in ((before + text + after).encode(), text.encode()):
+        fast = jsonfmt.parse_plain_json(data, 3, "a")
+        checked = jsonfmt._parse_plain_json_checked(data, 3, "a", "wxyz")
+        assert fast.rejects == checked.rejects
+        assert fast.samples == checked.samples

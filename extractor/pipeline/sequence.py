@@ -8,10 +8,14 @@ Per frame, from the last (assembled) to the first:
    visible footprint; removable parts with a footprint of at least 25x25 px are judged with
    Eq. 1 (removal.py) against their own colour models, frames mostly under hands skipped;
 4. a part whose confidence stays below t_removed is removed; every not-yet-removed part that
-   blocks it is inferred removed just before, ordered and grouped by the hands' overlap with
-   their footprints since the previous removal (inference.py);
-5. undetectable parts (footprint under 25x25 px in every view so far) do not block: the parts
-   they hold become removable, so the screws are found when what they hold goes.
+   blocks it is inferred removed just before, ordered by when the hands overlapped their
+   footprints since the previous removal and grouped when the hands never reached them
+   (inference.py);
+5. undetectable parts (footprint under 25x25 px, or hidden, in the current view) do not block:
+   the parts they hold become removable, so the screws are found when what they hold goes. A
+   part that could be judged in some views and not in others is undetectable while it
+   cannot be judged: it must not hold a large part's removal back for the rest of the
+   video because it was once seen close up.
 When tracking confidence stays low (a cut, a lost track), the model is registered again.
 """
 
@@ -63,6 +67,10 @@ class SequenceSettings:
     register_every: int = 60  # at most one re-registration attempt per this many frames
     lost_share: float = 0.6  # ... or under this share of the running good confidence
     hold_margin: float = 0.02  # the previous pose is kept when it beats the update by this
+    # a pose that is not confident while hands touch parts covering this share of the object
+    # is held (for at most hold_max_frames): a large part is being moved
+    handled_share_hold: float = 0.1
+    hold_max_frames: int = 90
     object_band_px: int = 25  # background neighbourhood around the object for colour models
     stats_downscale: int = 2
     confident: float = 0.8  # above this, the next frame gets the short Newton schedule
@@ -171,6 +179,8 @@ class SequenceExtractor:
         self._models: dict[frozenset[str], RigidModel] = {}
         self.last_registration: FirstPose | None = None
         self.register_s = 0.0
+        # per frame: (frame, {part: why it was or was not judged}) -- for debugging decisions
+        self.trace: Callable[[int, dict[str, str]], None] | None = None
 
     def close(self) -> None:
         self.renderer.release()
@@ -254,12 +264,15 @@ class SequenceExtractor:
         hand_n = np.bincount(idx, weights=on_hand, minlength=n_parts)
         free_n = count - hand_n
         diff_sum = np.bincount(idx, weights=np.where(on_hand, 0.0, diff), minlength=n_parts)
-        need = self.settings.removal.min_footprint_px / self.settings.stats_downscale
+        rs = self.settings.removal
+        need = rs.min_footprint_px / self.settings.stats_downscale
+        need_px = rs.min_footprint_fill * need * need
         out: dict[int, tuple[int, bool, float, float]] = {}
         for p in np.flatnonzero(count):
             sel = idx == p
             py, px = ys[sel], xs[sel]
-            big = bool(py.max() - py.min() + 1 >= need and px.max() - px.min() + 1 >= need)
+            big = bool(count[p] >= need_px and py.max() - py.min() + 1 >= need
+                       and px.max() - px.min() + 1 >= need)
             share = float(hand_n[p] / count[p])
             conf = float(diff_sum[p] / free_n[p]) if free_n[p] > 0 else 0.0
             out[int(p)] = (int(count[p]), big, share, conf)
@@ -313,10 +326,15 @@ class SequenceExtractor:
         self._fit_hands(frame, near_end, {f: pose for f in near_end}, present)
         events: list[tuple[str, int, list[list[str]]]] = []  # (part, frame, inferred steps)
         overlap = {pid: 0.0 for pid in self.ids}
+        overlap_t = dict(overlap)  # overlap-weighted sum of the pass's frame counter
+        history: dict[str, list[tuple[int, float, float]]] = {}  # (frame, P(O_k), level)
         seen_big: set[str] = set()
         reference: dict[str, list[float]] = {pid: [] for pid in self.ids}
         colourless: set[str] = set()  # cannot be told from its surroundings by colour
         suspects: set[str] = set()
+        touched: set[str] = set()  # judged parts with hand pixels on their footprint
+        handled = 0.0  # share of the object's footprint in touched parts
+        hold_run = 0
         low_run = 0
         good = 0.85  # running confidence of well-tracked frames
         last_try = -s.register_every
@@ -340,26 +358,41 @@ class SequenceExtractor:
             free = self.graph.removable(present - undetectable - colourless) & present
             hyps = [full]
             if s.hypotheses and len(present) > 1:
-                cands = sorted(suspects & free)
+                # every frame: the parts that look gone and those a hand is on (a part only
+                # leaves in a hand; lifting a large one drags the full model's contour along)
+                cands = sorted((suspects | touched) & free)
                 if done % max(s.hypothesis_every, 1) == 0:
                     cands = sorted(free)
                 hyps += [self._model_of(frozenset(present - {p})) for p in cands]
             prev = pose
             results = self.tracker.track_step(img, hyps, pose, exclusion=hands)
             best = max(range(len(results)), key=lambda j: results[j].confidence)
+            if self.trace is not None:
+                self.trace(i, {"~hyps": " ".join(
+                    f"{'full' if j == 0 else cands[j - 1]}={r.confidence:.2f}"
+                    for j, r in enumerate(results))})
             # prefer the full assembly unless a hypothesis is clearly better
             if results[0].confidence >= results[best].confidence - s.hypothesis_margin:
                 best = 0
             pose, conf = results[best].pose, float(results[best].confidence)
+            holding = False
             if conf < s.confident:
                 # a hand over much of the outline can pull the contour away; the camera moves
-                # slowly, so the previous pose is kept when it explains the frame better
+                # slowly, so the previous pose is kept when it explains the frame better ...
                 held = self.tracker.confidence(img, full, prev, hands)
-                if held > conf + s.hold_margin:
+                # ... and while a hand moves a large part nothing explains the frame well (the
+                # part is neither in its seat nor gone): the camera pose is held until the
+                # part has left or is back, instead of following the part's contour
+                holding = (handled >= s.handled_share_hold or hold_run > 0) and \
+                    hold_run < s.hold_max_frames
+                if held > conf + s.hold_margin or holding:
                     pose, conf = prev, held
+            hold_run = hold_run + 1 if holding else 0
             if conf > s.confident:
                 good = 0.9 * good + 0.1 * conf
-            if conf < max(s.lost_confidence, s.lost_share * good):
+            if holding:
+                low_run = 0  # a held pose under a moving part is not a lost track
+            elif conf < max(s.lost_confidence, s.lost_share * good):
                 low_run += 1
                 if low_run >= s.lost_frames and done - last_try >= s.register_every:
                     last_try = done
@@ -392,20 +425,37 @@ class SequenceExtractor:
                     box = _bbox_px(self.k, pose, *self.part_bounds[self.index[pid]])
                     if box is not None:
                         x0, y0, x1, y1 = box
-                        overlap[pid] += float(hands[y0:y1, x0:x1].mean())
+                        cover = float(hands[y0:y1, x0:x1].mean())
+                        overlap[pid] += cover
+                        overlap_t[pid] += cover * done
             observations: dict[str, PartObservation] = {}
+            why: dict[str, str] = {}  # for self.trace: why each part was or was not judged
+            tracing = self.trace is not None
+            touched_now: set[str] = set()
             for pid in sorted(present):
                 st = stats.get(self.index[pid])
                 if st is None:
+                    why[pid] = "unseen"
+                    undetectable.add(pid)
                     continue
                 n_px, big, share, p_o = st
+                why[pid] = f"{p_o:+.2f} px{n_px} hand{share:.2f}" if tracing else ""
                 if big:
                     seen_big.add(pid)
                     undetectable.discard(pid)
-                elif pid not in seen_big:
+                    if share > 0.0:
+                        touched_now.add(pid)
+                else:
                     undetectable.add(pid)
+                    why[pid] += " small"
                     continue
                 if share > rs.max_hand_share or not big:
+                    why[pid] += " hidden" if big else " small"
+                    continue
+                if not self.colours.learned[self.index[pid]]:
+                    # hidden until now (under a shell that just left): nothing to compare
+                    # with until a confident frame has taught its colours
+                    why[pid] += " unlearned"
                     continue
                 ref = reference[pid]
                 if len(ref) < s.reference_frames:
@@ -415,20 +465,36 @@ class SequenceExtractor:
                     if len(ref) == s.reference_frames and \
                             float(np.median(ref)) < s.min_reference:
                         colourless.add(pid)  # like a small part: inferred from the graph
+                    why[pid] += " ref"
                     continue
                 if pid in colourless or pid not in free:
+                    why[pid] += " colourless" if pid in colourless else " blocked"
                     continue
                 level = min(rs.t_removed, s.removal_share * float(np.median(ref)))
                 verdict = Verdict.BELOW if p_o < level else Verdict.PRESENT
                 observations[pid] = PartObservation(verdict, p_o, n_px, share)
+                hist = history.setdefault(pid, [])
+                hist.append((i, p_o, level))
+                if len(hist) > 64:
+                    del hist[:32]
             suspects = {p for p, o in observations.items() if o.verdict is Verdict.BELOW}
+            touched = touched_now
+            total_px = sum(st[0] for st in stats.values())
+            handled = (sum(stats[self.index[p]][0] for p in touched) / total_px
+                       if total_px else 0.0)
+            if self.trace is not None:
+                for p, o in observations.items():
+                    why[p] += " BELOW" if o.verdict is Verdict.BELOW else " judged"
+                self.trace(i, why)
             for pid, at in detector.update(i, observations):
                 if pid not in present:
                     continue
+                at = _onset(history.get(pid, []), at, float(np.median(reference[pid])))
                 hidden = undetectable | colourless
                 inferred = infer_hidden_removals(
                     pid, present, self.blockers, overlap,
-                    detectable=frozenset(seen_big - hidden))
+                    detectable=frozenset(seen_big - hidden),
+                    hand_time={p: overlap_t[p] / overlap[p] for p in overlap if overlap[p]})
                 gone = {p for st in inferred for p in st}
                 events.append((pid, at, inferred))
                 present -= gone | {pid}
@@ -437,9 +503,35 @@ class SequenceExtractor:
                 for p in gone | {pid}:
                     detector.forget(p)
                 overlap = {p: 0.0 for p in self.ids}
+                overlap_t = dict(overlap)
                 suspects.discard(pid)
+                st = stats.get(self.index[pid])
+                if present and st is not None and total_px and \
+                        st[0] / total_px >= s.handled_share_hold:
+                    # a large part has gone: the object's colours are not what they were
+                    # (a red shell over a dark chassis); the contour models start again
+                    rest_model = self._model_of(frozenset(present))
+                    self.tracker.init_histograms(img, self.masks(rest_model, pose, self.k),
+                                                 hands)
+                    # parts it hid (seats under a shell) were judged on the few pixels that
+                    # showed through: their colours and reference levels start again
+                    before = np.bincount(part_index[part_index >= 0].ravel(),
+                                         minlength=len(self.ids))
+                    after_index = self._render_ids(pose, present)
+                    after = np.bincount(after_index[after_index >= 0].ravel(),
+                                        minlength=len(self.ids))
+                    for q in present:
+                        j = self.index[q]
+                        if after[j] > 1.5 * before[j] + 20:
+                            self.colours.learned[j] = False
+                            reference[q] = []
+                            colourless.discard(q)
             if progress is not None:
                 progress(done + 1, n_frames)
+        # Frames before the first part arrived show no object: the camera pose is carried on
+        # from the last tracked frame with confidence 0 (the poses cover every frame).
+        for f in range(min(poses) - 1, -1, -1):
+            poses[f], confs[f] = poses[f + 1].copy(), 0.0
         # Whatever is still there at the first frame was placed before the video began
         # (or never left): one step in the planner's order, earliest first.
         rest = sorted(present, key=lambda p: self.ids.index(p))
@@ -449,8 +541,29 @@ class SequenceExtractor:
             for group in inferred:
                 for q in group:
                     removal_frames.setdefault(q, f + 1)
-        return RecoveredSequence(seq, poses, confs, removal_frames, undetectable | colourless,
+        never_judged = set(self.ids) - seen_big
+        return RecoveredSequence(seq, poses, confs, removal_frames, never_judged | colourless,
                                  registrations, hand_px, self.register_s)
+
+
+def _onset(history: list[tuple[int, float, float]], at: int, reference: float) -> int:
+    """The frame a detected part began to leave: walking back (towards the frames read
+    before) from the first frame below its removal level ``at`` over the frames whose P(O_k)
+    was already halfway down from the part's reference level. A part lifted slowly (eased
+    off its seat) is below the level only once it has mostly left; its evidence started
+    falling earlier, and that is when the video shows the part leave."""
+    onset = at
+    seen_at = False
+    for frame, p_o, level in reversed(history):  # newest (= smallest frame) first
+        if frame == at:
+            seen_at = True
+            continue
+        if not seen_at or frame < at:
+            continue
+        if p_o >= 0.5 * (reference + level):
+            break
+        onset = frame
+    return onset
 
 
 def _assemble_steps(events: list[tuple[str, int, list[list[str]]]], rest: list[str],

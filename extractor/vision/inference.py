@@ -71,17 +71,30 @@ def required_before(
 
 
 def order_inferred(parts: set[str], waits: Mapping[str, frozenset[str]],
-                   hand_overlap: Mapping[str, float], tol: float = 1e-6) -> list[list[str]]:
-    """Steps in disassembly order: most hand overlap first, ties grouped into one step, and
-    never a part before the parts it waits for."""
+                   hand_overlap: Mapping[str, float], tol: float = 1e-6,
+                   hand_time: Mapping[str, float] | None = None) -> list[list[str]]:
+    """Steps in disassembly order, never a part before the parts it waits for.
+
+    Without ``hand_time``: most hand overlap first, ties grouped into one step. With it (for
+    each part, when the hands were on its footprint: the overlap-weighted mean time, in
+    frames of the disassembly): the part the hands worked on first comes first, parts the
+    hands never reached (no overlap) are grouped into one step after the others, and parts
+    with the same time (within ``tol``) form one step."""
     remaining = set(parts)
     steps: list[list[str]] = []
     while remaining:
         ready = [p for p in remaining if not (waits.get(p, frozenset()) & remaining)]
         if not ready:  # a cycle cannot come from required_before, but never loop forever
             ready = list(remaining)
-        top = max(hand_overlap.get(p, 0.0) for p in ready)
-        step = sorted(p for p in ready if abs(hand_overlap.get(p, 0.0) - top) <= tol)
+        if hand_time is None:
+            top = max(hand_overlap.get(p, 0.0) for p in ready)
+            step = sorted(p for p in ready if abs(hand_overlap.get(p, 0.0) - top) <= tol)
+        else:
+            def when(p: str) -> float:
+                t = hand_time.get(p)
+                return float("inf") if t is None or hand_overlap.get(p, 0.0) <= 0.0 else t
+            first = min(when(p) for p in ready)
+            step = sorted(p for p in ready if when(p) == first or abs(when(p) - first) <= tol)
         steps.append(step)
         remaining -= set(step)
     return steps
@@ -89,7 +102,8 @@ def order_inferred(parts: set[str], waits: Mapping[str, frozenset[str]],
 
 def infer_hidden_removals(detected: str, present: set[str], blockers: BlockerSets,
                           hand_overlap: Mapping[str, float],
-                          detectable: frozenset[str] = frozenset()) -> list[list[str]]:
+                          detectable: frozenset[str] = frozenset(),
+                          hand_time: Mapping[str, float] | None = None) -> list[list[str]]:
     """Steps (disassembly order) of parts inferred removed before ``detected``."""
     needed, waits = required_before(detected, present, blockers, detectable)
-    return order_inferred(needed, waits, hand_overlap)
+    return order_inferred(needed, waits, hand_overlap, hand_time=hand_time)

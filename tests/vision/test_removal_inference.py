@@ -135,3 +135,37 @@ def test_inference_never_loops_on_interlocked_parts() -> None:
     lock = {"a": [frozenset({"b"})], "b": [frozenset({"a"})], "c": [frozenset({"a"})]}
     steps = infer_hidden_removals("c", {"a", "b", "c"}, lock, {})
     assert sorted(p for s in steps for p in s) == ["a", "b"]
+
+
+def test_inferred_steps_follow_when_the_hands_were_there() -> None:
+    present = ALL - {"knob", "cover"}
+    # the hands were on screw2 early in the disassembly and on screw1 later: screw2 left
+    # first although the hands spent longer over screw1
+    steps = infer_hidden_removals("plate", present, BLOCKERS, {"screw1": 0.9, "screw2": 0.2},
+                                  detectable=BIG, hand_time={"screw1": 40.0, "screw2": 10.0})
+    assert steps == [["screw2"], ["screw1"]]
+    # a part the hands never reached comes after those they did; unreached parts form a step
+    steps = infer_hidden_removals("plate", ALL, BLOCKERS, {"knob": 0.5, "cover": 0.5},
+                                  detectable=BIG, hand_time={"knob": 3.0, "cover": 8.0})
+    assert steps == [["knob"], ["cover"], ["screw1", "screw2"]]
+
+
+def test_inferred_time_order_still_respects_blocking() -> None:
+    # the hands over the screws first cannot put them before the cover that holds them in
+    steps = infer_hidden_removals("plate", ALL, BLOCKERS,
+                                  {"screw1": 0.9, "screw2": 0.9, "cover": 0.1, "knob": 0.1},
+                                  detectable=BIG,
+                                  hand_time={"screw1": 1.0, "screw2": 2.0, "cover": 5.0,
+                                             "knob": 9.0})
+    assert steps == [["knob"], ["cover"], ["screw1"], ["screw2"]]
+
+
+def test_thin_footprints_are_undetectable_by_their_fill() -> None:
+    diff = np.zeros((H, W))
+    s = RemovalSettings(min_footprint_fill=0.5)
+    # a 2 px wide frame around a 30x30 box: 30x30 bounds but only 224 pixels (< 0.5 * 625)
+    ring = _rect(10, 40, 10, 40) & ~_rect(12, 38, 12, 38)
+    assert observe_part(diff, ring, None, s).verdict is Verdict.UNDETECTABLE
+    assert observe_part(diff, ring, None, RemovalSettings(min_footprint_fill=0.0)
+                        ).verdict is Verdict.BELOW
+    assert observe_part(diff, _rect(10, 40, 10, 40), None, s).verdict is Verdict.BELOW

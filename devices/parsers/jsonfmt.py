@@ -207,17 +207,18 @@ def parse_sensagram(data: bytes, t_ns: int = 0, sender: str = "") -> Parsed:
 
 def parse_plain_json(data: bytes, t_ns: int = 0, sender: str = "", order: str = "wxyz"
                      ) -> Parsed:
-    # The common datagram, one object with four float fields and an integer t_ns, nothing
-    # around it, is decoded in this one frame: at 1 kHz the reader sleeps between datagrams,
-    # each one starts cold and every extra frame it touches costs. Anything else (or anything
-    # the fast path doubts) goes the checked way, which gives the same result for these.
-    if (data[:1] == b"{" and data[-1:] == b"}" and len(data) <= MAX_JSON_BYTES
-            and data[1:2] != b"\x00"):
+    # The common datagram, one object with four float fields and an integer t_ns, is decoded
+    # in this one frame: at 1 kHz the reader sleeps between datagrams, each one starts cold
+    # and every extra frame it touches costs. Anything else (or anything the fast path
+    # doubts) goes the checked way, which gives the same result for these.
+    s = data.strip()  # data itself when there is nothing to strip
+    if (s[:1] == b"{" and s[-1:] == b"}" and len(data) <= MAX_JSON_BYTES
+            and s[1:2] != b"\x00"):
         try:
-            obj, end = _scan_once(data.decode(), 0)
+            obj, end = _scan_once(s.decode(), 0)
         except Exception:  # bad JSON or UTF-8: the checked path says which reject it is
             end = -1
-        if end == len(data) and type(obj) is dict:  # (a non-ASCII text is shorter: checked)
+        if end == len(s) and type(obj) is dict:  # (a non-ASCII text is shorter: checked)
             w, x, y, z = obj.get("w"), obj.get("x"), obj.get("y"), obj.get("z")
             dev_t = obj.get("t_ns")
             if (type(w) is float and type(x) is float and type(y) is float

@@ -301,10 +301,14 @@ def _outputs(model: AssemblyModel, graph: AssemblyGraph, plan: Plan, seq: Recove
                     packed[f] = np.packbits(np.isin(idx, ids))
                     return hands(store[f], idx >= 0)
 
+                # the backward pass kept every frame's hand statistics: no second
+                # segmentation (it was half the label time)
+                known = all(f in seq.hand_stats for f in frames)
                 clip = cut_label_clip(
                     frames, part_mask, hand_mask,
                     lambda f: cv2.cvtColor(store[f], cv2.COLOR_BGR2RGB),
-                    tmp / f"step{n + 1:02d}.mp4", info.fps, opts.label_px)
+                    tmp / f"step{n + 1:02d}.mp4", info.fps, opts.label_px,
+                    hand_stats=seq.hand_stats.__getitem__ if known else None)
                 if clip is not None:
                     mid = clip.frames[len(clip.frames) // 2]
                     label = LabelOutput(clip, info.fps, info.width / info.work_width,

@@ -32,6 +32,7 @@ import numpy as np
 
 from extractor.geometry.graph import AssemblyGraph
 from extractor.geometry.model import AssemblyModel
+from extractor.output.labels import Circle, mask_stats
 from extractor.pipeline.colours import colour_agreement
 from extractor.pipeline.gl_masks import GLMaskRenderer
 from extractor.pipeline.part_colours import PartColourModels, colour_bins
@@ -106,6 +107,9 @@ class RecoveredSequence:
     registrations: int = 1
     hand_pixels: dict[int, int] = field(default_factory=dict)
     register_s: float = 0.0  # time in (re-)registration and hand-model fits, of the pass
+    # per tracked frame: hand-and-tool pixel count and enclosing circle (labels.mask_stats),
+    # so the labels do not segment the hands of every frame again
+    hand_stats: dict[int, tuple[int, Circle | None]] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, object]:
         return {
@@ -319,6 +323,7 @@ class SequenceExtractor:
         poses: dict[int, np.ndarray] = {last: pose}
         confs: dict[int, float] = {}
         hand_px: dict[int, int] = {}
+        hand_stats: dict[int, tuple[int, Circle | None]] = {}
         # hands: fitted on frames near the end with the registered footprint, then refitted
         # from the tracked poses as the pass goes on
         near_end = [int(f) for f in np.unique(np.linspace(max(0, last - s.hand_fit_span),
@@ -353,7 +358,8 @@ class SequenceExtractor:
                     0, len(seen) - 1, s.hand_fit_frames).round().astype(int))]
                 self._fit_hands(frame, pick, poses, present)
             hands = self._segment_hands(img, footprint)
-            hand_px[i] = int(np.count_nonzero(hands))
+            hand_stats[i] = mask_stats(hands)  # the labels' action mask and hand circle
+            hand_px[i] = hand_stats[i][0]
             full = self._model_of(frozenset(present))
             free = self.graph.removable(present - undetectable - colourless) & present
             hyps = [full]
@@ -543,7 +549,7 @@ class SequenceExtractor:
                     removal_frames.setdefault(q, f + 1)
         never_judged = set(self.ids) - seen_big
         return RecoveredSequence(seq, poses, confs, removal_frames, never_judged | colourless,
-                                 registrations, hand_px, self.register_s)
+                                 registrations, hand_px, self.register_s, hand_stats)
 
 
 def _onset(history: list[tuple[int, float, float]], at: int, reference: float) -> int:

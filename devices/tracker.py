@@ -76,7 +76,9 @@ class Tracker:
     def _on_sample(self, s: DeviceSample) -> None:
         ring = self._ring
         if len(ring) == RAW_RING_SIZE:
-            self.ring_dropped += 1  # only this thread writes it
+            # only this thread writes it; a drain between this check and the append makes it
+            # count one drop too many (a statistic: the ring itself loses nothing uncounted)
+            self.ring_dropped += 1
         ring.append(s)  # atomic, see __init__; a full ring drops its oldest
         if self.on_raw is not None:
             self.on_raw(s)

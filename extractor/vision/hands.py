@@ -38,6 +38,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -118,6 +119,120 @@ def _density(counts: np.ndarray) -> np.ndarray:
     return flat / flat.sum()
 
 
+# cv2.calcHist counts in float32: exact while every count stays below 2**24
+_HIST_EXACT_MAX_PX = 1 << 24
+
+
+def _channel_medians(img: np.ndarray) -> np.ndarray:
+    """``np.median(img.reshape(-1, C), axis=0)`` of a uint8 (H, W) or (H, W, C) image, from
+    per-channel histograms (a 256-bin count and its cumulative sum; about 25x faster than
+    numpy's partition at work size). Same values: an even count averages the two middle
+    values, as np.median does ((a + b) / 2 in float64, exact for integers)."""
+    if img.dtype != np.uint8:
+        raise TypeError(f"uint8 image expected, got {img.dtype}")
+    img = np.ascontiguousarray(img)
+    c = 1 if img.ndim == 2 else img.shape[2]
+    n = img.size // c
+    if n == 0:
+        raise ValueError("median of an empty image")
+    lo_rank, hi_rank = (n - 1) // 2, n // 2  # the middle ranks (equal for an odd count)
+    out = np.empty(c, np.float64)
+    flat = img.reshape(-1, c)
+    for ch in range(c):
+        if n < _HIST_EXACT_MAX_PX:
+            hist = cv2.calcHist([img], [ch], None, [256], [0, 256]).ravel()
+        else:
+            hist = np.bincount(flat[:, ch], minlength=256)
+        cum = np.cumsum(hist.astype(np.int64))
+        # the value of rank r is the first bin whose cumulative count exceeds r
+        lo = int(np.searchsorted(cum, lo_rank, side="right"))
+        hi = int(np.searchsorted(cum, hi_rank, side="right"))
+        out[ch] = (lo + hi) / 2.0
+    return out
+
+
+_Comparator = tuple[int, int, bool, bool]  # wires i < j, keep min on i, keep max on j
+
+
+def _transposition_network(m: int) -> list[tuple[int, int]]:
+    return [(i, i + 1) for p in range(m) for i in range(p % 2, m - 1, 2)]
+
+
+def _batcher_network(m: int) -> list[tuple[int, int]]:
+    """Batcher's odd-even merge sort on the next power of two, comparators touching the
+    padding dropped (padding wires hold +inf above the real ones: those are no-ops)."""
+    n = 1
+    while n < m:
+        n *= 2
+    out = []
+    p = 1
+    while p < n:
+        k = p
+        while k >= 1:
+            for j in range(k % p, n - k, 2 * k):
+                for i in range(min(k, n - j - k)):
+                    if (i + j) // (2 * p) == (i + j + k) // (2 * p) and i + j + k < m:
+                        out.append((i + j, i + j + k))
+            k //= 2
+        p *= 2
+    return out
+
+
+@lru_cache(maxsize=32)
+def _median_network(m: int) -> tuple[_Comparator, ...]:
+    """A sorting network on m wires, pruned to what the middle rank(s) depend on: a
+    comparator whose outputs nobody reads is dropped, one whose min (or max) alone is read
+    computes only that. The smaller of two sorting networks after pruning."""
+    best: tuple[_Comparator, ...] | None = None
+    for net in (_transposition_network(m), _batcher_network(m)):
+        needed = {(m - 1) // 2, m // 2}
+        kept: list[_Comparator] = []
+        for i, j in reversed(net):
+            keep_min, keep_max = i in needed, j in needed
+            if keep_min or keep_max:
+                kept.append((i, j, keep_min, keep_max))
+                needed |= {i, j}
+        cost = sum(int(a) + int(b) for _, _, a, b in kept)
+        if best is None or cost < sum(int(a) + int(b) for _, _, a, b in best):
+            best = tuple(reversed(kept))
+    assert best is not None
+    return best
+
+
+def _stack_median_u8(images: Sequence[np.ndarray]) -> np.ndarray:
+    """``np.median(np.stack(images), axis=0).astype(np.uint8)`` for same-shape uint8
+    images, by a pruned sorting network of elementwise min/max (about 40x faster than
+    numpy's per-pixel partition for 3..9 images). For an even count np.median gives the
+    float mean of the two middle values and astype truncates it: floor((a + b) / 2),
+    computed here without overflow as (a >> 1) + (b >> 1) + (a & b & 1)."""
+    m = len(images)
+    if m == 0:
+        raise ValueError("median of no images")
+    wires = [np.array(x, np.uint8, copy=True) for x in images]  # the inputs stay intact
+    spare = np.empty_like(wires[0])
+    for i, j, keep_min, keep_max in _median_network(m):
+        if keep_min and keep_max:
+            np.minimum(wires[i], wires[j], out=spare)
+            np.maximum(wires[i], wires[j], out=wires[j])
+            wires[i], spare = spare, wires[i]
+        elif keep_min:
+            np.minimum(wires[i], wires[j], out=wires[i])
+        else:
+            np.maximum(wires[i], wires[j], out=wires[j])
+    if m % 2:
+        return wires[m // 2]
+    a, b = wires[m // 2 - 1], wires[m // 2]
+    return (a >> 1) + (b >> 1) + (a & b & 1)
+
+
+def _apply_gain(img: np.ndarray, gain: np.ndarray) -> np.ndarray:
+    """``np.clip(img * gain, 0, 255).astype(np.uint8)`` for a uint8 (H, W, 3) image and a
+    gain per channel, as one 256-entry table per channel (the same float64 product per
+    value, so the same bytes) applied by cv2.LUT instead of a float image."""
+    lut = np.clip(np.arange(256, dtype=np.float64)[:, None] * gain[None, :], 0, 255)
+    return cv2.LUT(np.ascontiguousarray(img), lut.astype(np.uint8).reshape(1, 256, 3))
+
+
 _Link = tuple[np.ndarray, np.ndarray]
 
 
@@ -161,7 +276,7 @@ def _link_homographies(greys: list[np.ndarray], n_features: int,
         if hm is None:
             # featureless scenes (a plain table): accept identity when the frames agree
             d = cv2.absdiff(greys[k], greys[k + 1])
-            if float(np.median(d)) < 4.0:
+            if float(_channel_medians(d)[0]) < 4.0:
                 hm = np.eye(3)
         out.append(None if hm is None else (hm, hm if h2 is None else h2))
     return out
@@ -184,31 +299,45 @@ def _moving_masks(smalls: list[np.ndarray], s: HandSettings) -> list[np.ndarray]
     k = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * s.motion_band_px + 1,) * 2)
     out = []
     f_cache = [x.astype(np.int16) for x in smalls]
+    frame_med = [_channel_medians(x) for x in smalls]  # each frame's, once (gain matching)
     for i in range(n):
         diff: np.ndarray | None = None
+        # plane 0's gain-matched neighbours by (step, hop): plane 1 reuses those reached
+        # through links without a second plane (same homography product, same warp)
+        plane0: dict[tuple[int, int], np.ndarray] = {}
         for plane in (0, 1):
             if plane == 1 and all(lk is None or lk[0] is lk[1] for lk in links):
                 break
             stack = [smalls[i]]
+            reused = 0
             for step in (-1, 1):
                 hm = np.eye(3)
                 j = i
-                for _ in range(s.motion_neighbours):
+                same = True  # every link so far has one plane: the warp is plane 0's
+                for hop in range(s.motion_neighbours):
                     link = links[j - 1] if step < 0 and j > 0 else (
                         links[j] if step > 0 and j < n - 1 else None)
                     if link is None:
                         break
+                    same = same and link[0] is link[1]
                     # link k maps k+1 onto k: going back we need its inverse
                     hm = hm @ (np.linalg.inv(link[plane]) if step < 0 else link[plane])
                     j += step
+                    if plane == 1 and same:
+                        stack.append(plane0[(step, hop)])
+                        reused += 1
+                        continue
                     warped = cv2.warpPerspective(smalls[j], hm, (w, h),
                                                  borderMode=cv2.BORDER_REPLICATE)
-                    gain = (np.median(smalls[i].reshape(-1, 3), axis=0) + 1.0) / (
-                        np.median(warped.reshape(-1, 3), axis=0) + 1.0)
-                    stack.append(np.clip(warped * gain, 0, 255).astype(np.uint8))
+                    gain = (frame_med[i] + 1.0) / (_channel_medians(warped) + 1.0)
+                    stack.append(_apply_gain(warped, gain))
+                    if plane == 0:
+                        plane0[(step, hop)] = stack[-1]
             if len(stack) < 3:
                 break
-            med = np.median(np.stack(stack), axis=0).astype(np.uint8)
+            if plane == 1 and reused == len(stack) - 1:
+                break  # the same stack as plane 0's: the same d, min(d, d) = d
+            med = _stack_median_u8(stack)
             over = f_cache[i] - cv2.dilate(med, k).astype(np.int16)
             under = cv2.erode(med, k).astype(np.int16) - f_cache[i]
             d = np.maximum(over, under).max(axis=2)

@@ -28,7 +28,15 @@ import cv2
 import numpy as np
 import pytest
 
-from extractor.vision.hands import HandSegmenter, HandSettings
+from extractor.vision.hands import (
+    HandSegmenter,
+    HandSettings,
+    _apply_gain,
+    _channel_medians,
+    _link_homographies,
+    _moving_masks,
+    _stack_median_u8,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 CAR = ROOT / "assets" / "toy_car" / "toy_car.glb"
@@ -51,7 +59,7 @@ def _through_mp4(frames: list[np.ndarray], path: Path) -> list[np.ndarray]:
     return out
 
 
-def _precision_recall(gl, tmp_path: Path, difficulty: str, seed: int) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+def _precision_recall(gl, tmp_path: Path, difficulty: str, seed: int) -> tuple[float, float]:
     from extractor.synth.generate import SynthSettings, SynthVideo
 
     if not CAR.exists():
@@ -79,7 +87,7 @@ def _precision_recall(gl, tmp_path: Path, difficulty: str, seed: int) -> tuple[f
 
 @pytest.mark.gl
 @pytest.mark.slow
-def test_precision_and_recall_on_easy_rendered_hands(gl, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_precision_and_recall_on_easy_rendered_hands(gl, tmp_path: Path) -> None:
     """Held-out seeds (never tuned on); bounds just under the figures in the docstring."""
     p21, r21 = _precision_recall(gl, tmp_path, "easy", 21)  # light skin on a wooden table
     p22, r22 = _precision_recall(gl, tmp_path, "easy", 22)
@@ -89,7 +97,7 @@ def test_precision_and_recall_on_easy_rendered_hands(gl, tmp_path: Path) -> None
 
 @pytest.mark.gl
 @pytest.mark.slow
-def test_precision_and_recall_on_medium_and_hard_rendered_hands(gl, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_precision_and_recall_on_medium_and_hard_rendered_hands(gl, tmp_path: Path) -> None:
     p, r = _precision_recall(gl, tmp_path, "medium", 25)
     assert p >= 0.95 and r >= 0.93
     p, r = _precision_recall(gl, tmp_path, "hard", 23)
@@ -235,3 +243,142 @@ def test_real_hand_holding_the_box(shared_dir: Path) -> None:
     assert found >= 0.9 * len(sampled)
     assert len(covered) >= 0.8 * len(sampled)
     assert float(np.mean(covered)) < 0.15 and max(covered) < 0.3
+
+
+# -- the fast medians of the motion fit against numpy's (same values, so the same masks) ---
+
+def test_histogram_channel_medians_equal_numpy_median() -> None:
+    """Odd and even pixel counts (an even count averages the two middle values), few
+    values (ties, middle values far apart: 0 and 255), one and three channels."""
+    rng = np.random.default_rng(3)
+    shapes = [(1, 1, 3), (1, 2, 3), (2, 2, 3), (3, 5, 3), (4, 5, 3), (180, 320, 3), (181, 319, 3),
+              (7, 9), (6, 10), (1, 1)]
+    for shape in shapes:
+        for levels in (2, 3, 256):
+            img = (rng.integers(0, levels, shape) * (255 // (levels - 1))).astype(np.uint8)
+            ref = np.median(img.reshape(-1, img.shape[2] if img.ndim == 3 else 1), axis=0)
+            got = _channel_medians(img)
+            assert got.dtype == ref.dtype and np.array_equal(got, ref), (shape, levels)
+    half = np.zeros((2, 2, 3), np.uint8)
+    half[0] = 255
+    assert np.array_equal(_channel_medians(half), [127.5] * 3)  # the even-count mean
+    strided = rng.integers(0, 256, (40, 60, 3), dtype=np.uint8)[::3, 1::2]
+    assert np.array_equal(_channel_medians(strided), np.median(strided.reshape(-1, 3), axis=0))
+
+
+def test_stack_median_equals_numpy_median_cast_to_uint8() -> None:
+    """Every stack size up to 12, random values and the extremes (an even count's mean of
+    0 and 255 truncates to 127, of 255 and 255 must not overflow); plus the 0-1 principle:
+    every pattern of zeros and ones over the stack, one pattern per pixel. Inputs stay
+    untouched."""
+    rng = np.random.default_rng(4)
+    for m in range(1, 13):
+        for levels in (2, 3, 256):
+            stack = [(rng.integers(0, levels, (9, 13, 3)) * (255 // (levels - 1))).astype(np.uint8)
+                     for _ in range(m)]
+            before = [x.copy() for x in stack]
+            ref = np.median(np.stack(stack), axis=0).astype(np.uint8)
+            got = _stack_median_u8(stack)
+            assert got.dtype == np.uint8 and np.array_equal(got, ref), (m, levels)
+            assert all(np.array_equal(a, b) for a, b in zip(stack, before, strict=True))
+        patterns = (np.arange(2 ** m)[None, :] >> np.arange(m)[:, None]) & 1
+        stack01 = [(p * 255).astype(np.uint8).reshape(1, -1) for p in patterns]
+        ref01 = np.median(np.stack(stack01), axis=0).astype(np.uint8)
+        assert np.array_equal(_stack_median_u8(stack01), ref01), m
+
+
+def test_gain_table_equals_float_gain() -> None:
+    rng = np.random.default_rng(5)
+    img = rng.integers(0, 256, (31, 17, 3), dtype=np.uint8)
+    gains = (rng.uniform(0.2, 3.0, 3), np.array([1.0, 0.5, 255 / 3]), np.array([9.0, 0.0, 1.0]))
+    for gain in gains:
+        assert np.array_equal(_apply_gain(img, gain),
+                              np.clip(img * gain, 0, 255).astype(np.uint8))
+
+
+def _moving_masks_reference(smalls: list[np.ndarray], s: HandSettings) -> list[np.ndarray] | None:
+    """The motion masks written plainly (np.median everywhere, every warp done per plane),
+    as before the fast medians."""
+    n = len(smalls)
+    if n < 3:
+        return None
+    greys = [cv2.cvtColor(x, cv2.COLOR_RGB2GRAY) for x in smalls]
+    links = _link_homographies(greys, s.orb_features, s.max_parallax_px)
+    h, w = greys[0].shape
+    k = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * s.motion_band_px + 1,) * 2)
+    out = []
+    for i in range(n):
+        diff = None
+        for plane in (0, 1):
+            if plane == 1 and all(lk is None or lk[0] is lk[1] for lk in links):
+                break
+            stack = [smalls[i]]
+            for step in (-1, 1):
+                hm = np.eye(3)
+                j = i
+                for _ in range(s.motion_neighbours):
+                    link = links[j - 1] if step < 0 and j > 0 else (
+                        links[j] if step > 0 and j < n - 1 else None)
+                    if link is None:
+                        break
+                    hm = hm @ (np.linalg.inv(link[plane]) if step < 0 else link[plane])
+                    j += step
+                    warped = cv2.warpPerspective(smalls[j], hm, (w, h),
+                                                 borderMode=cv2.BORDER_REPLICATE)
+                    gain = (np.median(smalls[i].reshape(-1, 3), axis=0) + 1.0) / (
+                        np.median(warped.reshape(-1, 3), axis=0) + 1.0)
+                    stack.append(np.clip(warped * gain, 0, 255).astype(np.uint8))
+            if len(stack) < 3:
+                break
+            med = np.median(np.stack(stack), axis=0).astype(np.uint8)
+            over = smalls[i].astype(np.int16) - cv2.dilate(med, k).astype(np.int16)
+            under = cv2.erode(med, k).astype(np.int16) - smalls[i].astype(np.int16)
+            d = np.maximum(over, under).max(axis=2)
+            diff = d if diff is None else np.minimum(diff, d)
+        if diff is None:
+            out.append(np.zeros((h, w), bool))
+            continue
+        moved = (diff > s.motion_threshold).astype(np.uint8)
+        out.append(cv2.morphologyEx(moved, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)) > 0)
+    return out
+
+
+def test_motion_masks_equal_the_plain_median_reference() -> None:
+    """A textured table and a textured wall drifting apart (two planes: the second-plane
+    path and its reuse of the first plane's warps where a link has one plane), a hand
+    moving over them, light changing (gain matching), and a blank frame (a cut: failed
+    links end the chains). The masks must equal the plain np.median version's, pixel for
+    pixel."""
+    rng = np.random.default_rng(6)
+    h, w = 180, 320
+
+    def texture(scale: float) -> np.ndarray:
+        t = cv2.GaussianBlur(rng.normal(0, 1, (h + 80, w + 80)).astype(np.float32), (0, 0), scale)
+        return 120.0 + 60.0 * t / t.std()
+
+    table, wall = texture(2.0), texture(1.5)
+    rgb, hand_t, _ = _frame_with_hand()
+    frames = []
+    for f in range(12):
+        if f == 8:
+            frames.append(np.full((h, w, 3), 128, np.uint8))
+            continue
+        img = np.empty((h, w, 3), np.float32)
+        img[90:] = table[40 + f: 40 + f + 90, 40 + 2 * f: 40 + 2 * f + w, None]
+        img[:90] = wall[40: 130, 40 + f // 2: 40 + f // 2 + w, None] * (0.9, 1.0, 1.1)
+        img *= 1.0 + 0.03 * f  # the light brightens
+        dy = 12 * f - 66
+        m = np.roll(hand_t, dy, axis=0)
+        img[m] = np.roll(rgb, dy, axis=0)[m]
+        frames.append(np.clip(img + rng.normal(0, 2, img.shape), 0, 255).astype(np.uint8))
+    s = HandSettings()
+    greys = [cv2.cvtColor(x, cv2.COLOR_RGB2GRAY) for x in frames]
+    links = _link_homographies(greys, s.orb_features, s.max_parallax_px)
+    assert any(lk is None for lk in links)  # the cut
+    assert any(lk is not None and lk[0] is not lk[1] for lk in links)  # a second plane
+    assert any(lk is not None and lk[0] is lk[1] for lk in links)  # and links without one
+    got, ref = _moving_masks(frames, s), _moving_masks_reference(frames, s)
+    assert got is not None and ref is not None and len(got) == len(ref) == len(frames)
+    assert sum(int(m.sum()) for m in ref) > 0  # the hand moved
+    for a, b in zip(got, ref, strict=True):
+        assert np.array_equal(a, b)

@@ -4,7 +4,9 @@ Prints the parts, the blocking edges, the supports (which part rests on which, +
 interlocked groups and the plan; ``--json`` prints
 ``{"parts": [{"id", "name"}], "steps": [{"parts", "direction", "distance"}],
 "assembly_order": [...], "groups": {...}}`` with steps in removal order and distances in metres;
-``--tutorial OUT.smtut`` also writes a CAD-only tutorial package.
+``--tutorial OUT.smtut`` also writes a CAD-only tutorial package. Part names (text, JSON and
+the package's parts and step titles) are the display names of a ``parts.json`` beside the model
+when it has one, else the model's own names.
 """
 
 from __future__ import annotations
@@ -28,7 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "distance in metres), assembly_order (part ids), groups")
     parser.add_argument("--tutorial", metavar="OUT.smtut",
                         help="also write a CAD-only tutorial package (zip if it ends in .smtut, "
-                             "else a folder)")
+                             "else a folder); parts and step titles use the names of a "
+                             "parts.json beside the model when there is one")
     parser.add_argument("--title", help="title of the tutorial package (default: model name)")
     parser.add_argument("--units", choices=sorted(UNIT_SCALE_M),
                         help="units of the model file (default: metres for glTF, else guessed "
@@ -58,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"stepmirror plan: {exc}", file=sys.stderr)
         return 2
     _say(f"      {len(model.parts)} parts, {model.triangle_count} triangles; {model.units_note}")
+    for note in model.notes:  # e.g. where the part names came from, or why not
+        _say(f"      {note}")
     _say("[2/3] blocking relations (GL depth intervals)")
     try:
         graph = build_graph(model)
@@ -72,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.json:
         out: dict[str, Any] = {
-            "parts": [{"id": p.id, "name": p.name} for p in model.parts],
+            "parts": [{"id": p.id, "name": p.display_name} for p in model.parts],
             "steps": [{"parts": list(s.parts), "direction": [round(x, 6) for x in s.direction],
                        "distance": round(s.distance_m, 6),
                        **({"group": s.group} if s.group else {})} for s in plan.steps],
@@ -101,7 +106,7 @@ def _print_text(model: Any, graph: Any, plan: Any) -> None:
           f"({model.units_note}; contact tolerance {model.tol_m * 1000:.2f} mm)")
     print("\nParts:")
     for p in model.parts:
-        print(f"  {p.id:<16} {p.name}")
+        print(f"  {p.id:<16} {p.display_name}")
     edges = graph.edges()
     print(f"\nBlocking edges ({len(edges)}; blocker -> blocked: number of blocked directions):")
     for blocker, blocked, dirs in edges:

@@ -4,7 +4,9 @@ Inputs: glTF/GLB (one part per node with a mesh, named by the node), OBJ (one pa
 ``g`` block, named by it), or a folder of STL/OBJ/PLY files (one part per file, id = file
 stem). Units are given (``units="mm"``) or guessed from the size and said in
 ``AssemblyModel.units_note``; glTF is metres by its specification. ``up_axis="z"`` turns a
-+Z-up model into the +Y-up frame used everywhere else (glTF's convention).
++Z-up model into the +Y-up frame used everywhere else (glTF's convention). Display names come
+from a ``parts.json`` beside the model when there is one (``Part.display_name``, else the
+part's own name); what was used, or why not, is said in ``AssemblyModel.notes``.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from extractor.geometry.names import clean_name, display_names
 from extractor.geometry.obj import ObjError, parse_obj
 from extractor.geometry.solid import capped_triangles
 from extractor.geometry.tritri import max_penetration
@@ -41,10 +44,17 @@ class GeometryError(ValueError):
 @dataclass
 class Part:
     id: str
-    name: str
+    name: str  # the source's own name (glTF node, OBJ object or group, file stem)
     mesh: trimesh.Trimesh  # metres, assembled pose, model frame (+Y up)
+    # What the user reads: the parts.json name when one is given, else ``name`` made fit to
+    # show (one line, bounded length), else the id.
+    display_name: str = ""
 
     _solid: np.ndarray | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if not self.display_name:
+            self.display_name = clean_name(self.name) or self.id
 
     @property
     def triangles(self) -> np.ndarray:
@@ -63,6 +73,9 @@ class AssemblyModel:
     tol_m: float = 0.0  # contact tolerance in metres
     # Initial interpenetration depth of each overlapping pair (i < j), metres: tolerated.
     overlap_m: dict[tuple[int, int], float] = field(default_factory=dict)
+    # Things the user should know about how the model was read (besides units_note), e.g.
+    # where the part names came from or why a parts.json was not used.
+    notes: list[str] = field(default_factory=list)
     _index: dict[str, int] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -77,6 +90,11 @@ class AssemblyModel:
     @property
     def ids(self) -> list[str]:
         return [p.id for p in self.parts]
+
+    @property
+    def display_names(self) -> dict[str, str]:
+        """Display name by part id (see :attr:`Part.display_name`)."""
+        return {p.id: p.display_name for p in self.parts}
 
     def part(self, part_id: str) -> Part:
         return self.parts[self._index[part_id]]
@@ -236,10 +254,15 @@ def load_model(path: str | Path, units: str | None = None, up_axis: str = "y",
     else:
         raise GeometryError(f"{path.name}: unsupported model (use .glb/.gltf, .obj, or a folder "
                             f"of .stl/.obj/.ply part files)")
-    return model_from_meshes(named, units=units, units_note=None if not metres_by_spec else
-                             "units are metres (glTF)", up_axis=up_axis, tol_m=tol_m,
-                             check_overlap=check_overlap, max_overlap_m=max_overlap_m,
-                             source=str(path), label=path.name)
+    model = model_from_meshes(named, units=units, units_note=None if not metres_by_spec else
+                              "units are metres (glTF)", up_axis=up_axis, tol_m=tol_m,
+                              check_overlap=check_overlap, max_overlap_m=max_overlap_m,
+                              source=str(path), label=path.name)
+    names, notes = display_names(path, [(p.id, p.name) for p in model.parts])
+    for p in model.parts:
+        p.display_name = names.get(p.id, p.display_name)
+    model.notes.extend(notes)
+    return model
 
 
 def model_from_meshes(named: list[tuple[str, trimesh.Trimesh]], units: str | None = "m",

@@ -21,6 +21,26 @@ def _version() -> str:
         return "0+unknown"
 
 
+MAX_TITLE_CHARS = 200  # the manifest schema's limit for a step title
+SHOWN_NAMES = 3  # a step too long to name every part names the first few and counts the rest
+
+
+def step_title(names: list[str], group: str | None = None) -> str:
+    """``Attach NAME, NAME`` (``Attach 4 x Screw`` for numbered copies of one part, ``Attach
+    GROUP (...)`` for an interlocked group), within the manifest's length limit."""
+    bases = {re.sub(r"[\s_-]*\d+$", "", n) for n in names}
+    if len(names) > 1 and len(bases) == 1 and bases != {""}:
+        label = f"{len(names)} x {bases.pop()}"
+    else:
+        label = ", ".join(names)
+    if len(label) + len(group or "") + 10 > MAX_TITLE_CHARS and len(names) > SHOWN_NAMES:
+        label = ", ".join(names[:SHOWN_NAMES]) + f" and {len(names) - SHOWN_NAMES} more"
+    title = f"Attach {group} ({label})" if group else f"Attach {label}"
+    if len(title) > MAX_TITLE_CHARS:
+        title = title[:MAX_TITLE_CHARS - 1].rstrip() + "\u2026"
+    return title
+
+
 def build_manifest(model: AssemblyModel, plan: Plan, title: str,
                    colours: list[tuple[float, float, float]]) -> Manifest:
     diag = model.diagonal_m
@@ -28,13 +48,12 @@ def build_manifest(model: AssemblyModel, plan: Plan, title: str,
     for p, rgb in zip(model.parts, colours, strict=True):
         b = p.mesh.bounds
         small = float(np.linalg.norm(b[1] - b[0])) < SMALL_SHARE * diag
-        parts.append(Part(id=p.id, name=p.name, node=p.id, color_rgb=rgb,
+        parts.append(Part(id=p.id, name=p.display_name, node=p.id, color_rgb=rgb,
                           size_class="small" if small else "large"))
-    names = {p.id: p.name for p in model.parts}
+    names = model.display_names  # parts.json names when the model has them, else ids
     steps = []
     for s in reversed(plan.steps):  # assembly order: the last removed comes first
-        label = ", ".join(names[i] for i in s.parts)
-        title_s = f"Attach {s.group} ({label})" if s.group else f"Attach {label}"
+        title_s = step_title([names[i] for i in s.parts], s.group)
         # Arrival: parts come in from position + direction * distance, i.e. back along the
         # removal path. Longer travels get a little more time.
         steps.append(Step(title=title_s, parts=s.parts,

@@ -340,7 +340,10 @@ def main() -> int:
     if not args.no_car:
         d = args.car_dir or root / f"car-easy-{args.car_seed}"
         if not (d / "truth.json").is_file():
-            generate(CAR, d, SynthSettings(seed=args.car_seed, difficulty="easy"))
+            # filmed in the author's order (parts.json), like the bundled sample: the
+            # tutorial's steps are the author's, so the truth's steps are too
+            generate(CAR, d, SynthSettings(seed=args.car_seed, difficulty="easy",
+                                           plan="stated"))
         runs.append((f"car-{d.name}", CAR, d))
     results = []
     for name, model_path, d in runs:

@@ -205,13 +205,14 @@ def extract(video: Path, model_path: Path, out: Path, opts: ExtractOptions | Non
             hands = default_hand_segmenter()
             with _stage(report, "track + detect"):
                 colours = part_colours(model_path, list(model.ids))
-                ex = SequenceExtractor(model, graph, k, ctx, hands, opts.sequence, colours)
+                groups = _step_groups(model_path, plan, set(model.ids))
+                ex = SequenceExtractor(model, graph, k, ctx, hands, opts.sequence, colours,
+                                       groups)
                 try:
                     seq = ex.run(info.frame_count, store.__getitem__, prog("track backwards"))
                 finally:
                     ex.close()
-            seq.steps = merge_by_plan(seq.steps, _step_groups(model_path, plan,
-                                                               set(model.ids)))
+            seq.steps = merge_by_plan(seq.steps, groups)
             report.sequence = seq
             if sequence_json is not None:
                 sequence_json.write_text(json.dumps(seq.to_json()) + "\n")
@@ -265,7 +266,7 @@ def _outputs(model: AssemblyModel, graph: AssemblyGraph, plan: Plan, seq: Recove
                                                                            np.ndarray]]]:
     info = store.info
     placed_at = _placed_at(seq)
-    names = {p.id: p.name for p in model.parts}
+    names = model.display_names
     motions = step_animations(graph, [s.parts for s in seq.steps], plan)
     steps: list[StepOutput] = []
     tmp = Path(tempfile.mkdtemp(prefix="stepmirror-clips-"))
@@ -351,7 +352,7 @@ def _outputs(model: AssemblyModel, graph: AssemblyGraph, plan: Plan, seq: Recove
             < SMALL_SHARE * diag * 0.5
         if seen:
             report.textures[p.id] = (u, tex)
-        parts.append(PartOutput(p.id, p.name, p.mesh,
+        parts.append(PartOutput(p.id, p.display_name, p.mesh,
                                 texture_mean_rgb(u, tex) if seen else base[p.id],
                                 "small" if small else "large"))
     return steps, parts, textures

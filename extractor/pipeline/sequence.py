@@ -153,8 +153,12 @@ class SequenceExtractor:
     def __init__(self, model: AssemblyModel, graph: AssemblyGraph, k: Intrinsics,
                  ctx: moderngl.Context, hands: HandSegmenter,
                  settings: SequenceSettings | None = None,
-                 colours: dict[str, tuple[float, float, float]] | None = None) -> None:
+                 colours: dict[str, tuple[float, float, float]] | None = None,
+                 step_groups: list[tuple[str, ...]] | None = None) -> None:
         self.model, self.graph, self.k = model, graph, k
+        # the author's (or planner's) steps: a part's undetectable step-mates (the screws of
+        # a shell, driven in from below where no camera sees them) leave with it
+        self.step_of = {p: frozenset(g) for g in (step_groups or []) for p in g}
         self.settings = settings or SequenceSettings()
         self.hands = hands
         self.ids = list(model.ids)
@@ -339,6 +343,8 @@ class SequenceExtractor:
         suspects: set[str] = set()
         touched: set[str] = set()  # judged parts with hand pixels on their footprint
         handled = 0.0  # share of the object's footprint in touched parts
+        held_parts: set[str] = set()  # the large touched parts when the current hold began
+        touched_share: dict[str, float] = {}
         hold_run = 0
         low_run = 0
         good = 0.85  # running confidence of well-tracked frames
@@ -389,8 +395,17 @@ class SequenceExtractor:
                 # ... and while a hand moves a large part nothing explains the frame well (the
                 # part is neither in its seat nor gone): the camera pose is held until the
                 # part has left or is back, instead of following the part's contour
-                holding = (handled >= s.handled_share_hold or hold_run > 0) and \
-                    hold_run < s.hold_max_frames
+                # ... the hold lasts while the handled part is still thought present (in the
+                # hand, it moves with the hand, not with the camera); once it has been seen
+                # gone, only while the held pose explains the frame at least as well as the
+                # update does
+                in_hand = bool(held_parts & present)
+                holding = (handled >= s.handled_share_hold or (hold_run > 0 and (
+                    in_hand or held >= conf))) and hold_run < s.hold_max_frames
+                if holding and hold_run == 0:  # the large part(s) being moved
+                    held_parts = {q for q, sh in touched_share.items()
+                                  if sh >= s.handled_share_hold} or \
+                        {max(touched_share, key=touched_share.__getitem__)}
                 if held > conf + s.hold_margin or holding:
                     pose, conf = prev, held
             hold_run = hold_run + 1 if holding else 0
@@ -486,8 +501,9 @@ class SequenceExtractor:
             suspects = {p for p, o in observations.items() if o.verdict is Verdict.BELOW}
             touched = touched_now
             total_px = sum(st[0] for st in stats.values())
-            handled = (sum(stats[self.index[p]][0] for p in touched) / total_px
-                       if total_px else 0.0)
+            touched_share = {p: stats[self.index[p]][0] / total_px for p in touched} \
+                if total_px else {}
+            handled = sum(touched_share.values())
             if self.trace is not None:
                 for p, o in observations.items():
                     why[p] += " BELOW" if o.verdict is Verdict.BELOW else " judged"
@@ -502,6 +518,11 @@ class SequenceExtractor:
                     detectable=frozenset(seen_big - hidden),
                     hand_time={p: overlap_t[p] / overlap[p] for p in overlap if overlap[p]})
                 gone = {p for st in inferred for p in st}
+                mates = sorted(q for q in self.step_of.get(pid, frozenset())
+                               if q in present and q != pid and q not in gone and q in hidden)
+                if mates:
+                    inferred.append(mates)
+                    gone |= set(mates)
                 events.append((pid, at, inferred))
                 present -= gone | {pid}
                 undetectable -= gone
@@ -520,18 +541,12 @@ class SequenceExtractor:
                     self.tracker.init_histograms(img, self.masks(rest_model, pose, self.k),
                                                  hands)
                     # parts it hid (seats under a shell) were judged on the few pixels that
-                    # showed through: their colours and reference levels start again
-                    before = np.bincount(part_index[part_index >= 0].ravel(),
-                                         minlength=len(self.ids))
-                    after_index = self._render_ids(pose, present)
-                    after = np.bincount(after_index[after_index >= 0].ravel(),
-                                        minlength=len(self.ids))
+                    # showed through, and the light on what is left changed (the shell's
+                    # shadow is gone): every colour model and reference level starts again
                     for q in present:
-                        j = self.index[q]
-                        if after[j] > 1.5 * before[j] + 20:
-                            self.colours.learned[j] = False
-                            reference[q] = []
-                            colourless.discard(q)
+                        self.colours.learned[self.index[q]] = False
+                        reference[q] = []
+                        colourless.discard(q)
             if progress is not None:
                 progress(done + 1, n_frames)
         # Frames before the first part arrived show no object: the camera pose is carried on

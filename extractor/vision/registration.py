@@ -29,6 +29,7 @@ import numpy as np
 
 from extractor.vision.camera import Intrinsics
 from extractor.vision.silhouette import (
+    AtlasMaskRenderer,
     MaskRenderer,
     RigidModel,
     fibonacci_sphere,
@@ -202,7 +203,7 @@ class ViewMasks:
     """
 
     def __init__(self, model: RigidModel, n_views: int = 300, render_px: int = 160,
-                 renderer: MaskRenderer = render_mask) -> None:
+                 renderer: MaskRenderer = render_mask, atlas: bool | None = None) -> None:
         f = render_px * 2.0
         k = Intrinsics(f, f, (render_px - 1) / 2, (render_px - 1) / 2, render_px, render_px)
         dist = f * model.diameter / (0.8 * render_px)  # the object fills ~80 % of the view
@@ -210,17 +211,32 @@ class ViewMasks:
         self.part_ids = [id(p) for p in model.parts]
         singles = [RigidModel((p,), p.name) for p in model.parts] if len(model.parts) > 1 \
             else [model]
-        rots, packed = [], []
+        rots, poses = [], []
         for v in fibonacci_sphere(n_views):
             R_view = _view_rotation(v)
             T = np.eye(4)
             T[:3, :3] = R_view
             T[:3, 3] = np.array([0.0, 0.0, dist]) - R_view @ model.centre
             rots.append(R_view)
-            packed.append(np.stack([np.packbits(renderer(m, T, k).ravel() > 0)
-                                    for m in singles]))
+            poses.append(T)
         self.rotations = np.array(rots)
-        self.packed = np.stack(packed)  # (V, P, H*W/8) uint8
+        ctx = getattr(renderer, "ctx", None)
+        if atlas is None:
+            # a GL renderer (it exposes its moderngl context) draws the bank as atlas tiles:
+            # one read-back per few hundred views instead of one per view and part
+            atlas = type(ctx).__name__ == "Context" and type(ctx).__module__ == "moderngl"
+        if atlas:
+            gl = AtlasMaskRenderer(ctx)
+            try:
+                sil = gl.render([m.parts[0] for m in singles], poses, k)
+            finally:
+                gl.release()
+            n_px = render_px * render_px
+            self.packed = np.packbits(sil.reshape(len(poses), len(singles), n_px), axis=-1)
+        else:
+            self.packed = np.stack([np.stack([np.packbits(renderer(m, T, k).ravel() > 0)
+                                              for m in singles]) for T in poses])
+        # (V, P, H*W/8) uint8
 
     def covers(self, model: RigidModel) -> bool:
         return set(id(p) for p in model.parts) <= set(self.part_ids)
@@ -257,21 +273,42 @@ class TemplateBank:
     def from_views(cls, views: ViewMasks, model: RigidModel, n_inplane: int = 36,
                    size_px: int = 32) -> TemplateBank:
         """Templates of ``model`` (the views' model or a subset of its parts)."""
-        rots, temps = [], []
-        for R_view, mask in zip(views.rotations, views.union(model), strict=True):
+        # what normalise_mask does for each (view, in-plane angle), with everything that is
+        # shared hoisted out of the 10k-template loop: one float copy and one moments call per
+        # view, the angles' cos / sin and turns once, each warp written into the bank in place
+        # (the same arithmetic as cv2.getRotationMatrix2D, so the same templates bit for bit)
+        angles = [360.0 * j / n_inplane for j in range(n_inplane)]
+        # cv2 turns the image by +a counter-clockwise on screen (y down), which is a
+        # camera rotation of -a about the optical axis
+        turns = np.array([_rot_z(-math.radians(a)) for a in angles])
+        trig = [(math.cos(a * (math.pi / 180)), math.sin(a * (math.pi / 180))) for a in angles]
+        masks = views.union(model)
+        temps = np.empty((len(masks) * n_inplane, size_px * size_px), np.float32)
+        rots = np.empty((len(masks) * n_inplane, 3, 3))
+        n = 0
+        half = size_px / 2
+        for R_view, mask in zip(views.rotations, masks, strict=True):
             mom = cv2.moments(mask, binaryImage=True)
-            for j in range(n_inplane):
-                a = 360.0 * j / n_inplane
-                t = normalise_mask(mask, size_px, a, moments=mom)
-                if t is None:
-                    continue
-                # cv2 turns the image by +a counter-clockwise on screen (y down), which is a
-                # camera rotation of -a about the optical axis
-                rots.append(_rot_z(-math.radians(a)) @ R_view)
-                temps.append(t.ravel())
-        if not temps:
+            if mom["m00"] < 4:
+                continue
+            cx, cy = mom["m10"] / mom["m00"], mom["m01"] / mom["m00"]
+            fcx, fcy = float(np.float32(cx)), float(np.float32(cy))  # cv2 takes a Point2f
+            scale = 0.38 * size_px / math.sqrt(mom["m00"])
+            flags = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
+            src = mask.astype(np.float32)
+            A = np.empty((2, 3))
+            for c, s in trig:
+                alpha, beta = c * scale, s * scale
+                A[0, 0], A[0, 1], A[1, 0], A[1, 1] = alpha, beta, -beta, alpha
+                A[0, 2] = (1 - alpha) * fcx - beta * fcy + (half - cx)
+                A[1, 2] = beta * fcx + (1 - alpha) * fcy + (half - cy)
+                cv2.warpAffine(src, A, (size_px, size_px), dst=temps[n].reshape(size_px, size_px),
+                               flags=flags)
+                n += 1
+            rots[n - n_inplane:n] = turns @ R_view
+        if n == 0:
             raise RegistrationError("the model renders empty from every view")
-        return cls(np.array(rots), np.array(temps, np.float32), size_px)
+        return cls(rots[:n], temps[:n], size_px)
 
     def match(self, mask: np.ndarray, top_k: int = 5) -> list[tuple[np.ndarray, float]]:
         """The ``top_k`` best rotations (distinct views) with their soft-IoU scores."""
@@ -363,6 +400,34 @@ class Registration:
     confidence: float
 
 
+class _PoseMemo:
+    """A MaskRenderer that keeps its last few silhouettes by (model, pose, intrinsics).
+
+    The masks it hands out are read-only: one array may be returned to several callers.
+    """
+
+    def __init__(self, renderer: MaskRenderer, size: int = 8) -> None:
+        self.renderer = renderer
+        self.size = size
+        # the model is kept with its entry, so its id() cannot be reused while cached
+        self.entries: dict[tuple[int, bytes, Intrinsics], tuple[RigidModel, np.ndarray]] = {}
+        self.hits = self.misses = 0
+
+    def __call__(self, model: RigidModel, T_cam_model: np.ndarray, k: Intrinsics) -> np.ndarray:
+        key = (id(model), np.asarray(T_cam_model, np.float64).tobytes(), k)
+        hit = self.entries.get(key)
+        if hit is not None and hit[0] is model:
+            self.hits += 1
+            return hit[1]
+        self.misses += 1
+        out = self.renderer(model, T_cam_model, k)
+        out.setflags(write=False)
+        if len(self.entries) >= self.size:
+            del self.entries[next(iter(self.entries))]
+        self.entries[key] = (model, out)
+        return out
+
+
 @dataclass
 class Registrar:
     """Registration with a template bank cached per model (build once, register often)."""
@@ -376,6 +441,10 @@ class Registrar:
     polish_rounds: int = 3  # alternate silhouette colours and tracker refinement at the end
     _banks: dict[int, tuple[RigidModel, TemplateBank]] = field(default_factory=dict)
     _views: list[ViewMasks] = field(default_factory=list)
+    _memo: _PoseMemo | None = field(default=None, repr=False)
+
+    def _render(self, model: RigidModel, pose: np.ndarray, k: Intrinsics) -> np.ndarray:
+        return (self._memo or self.renderer)(model, pose, k)
 
     def bank(self, model: RigidModel) -> TemplateBank:
         """The model's template bank; a subset of an earlier model's parts reuses its views."""
@@ -400,8 +469,23 @@ class Registrar:
         fitted silhouette, which cuts away what the first rectangle wrongly took in (the arm
         holding the object, say); the better of the rounds wins.
         """
+        tr = tracker or RegionTracker(self.intrinsics, TrackerSettings(), self.renderer)
+        # the tracker and the fit render the same pose several times in a row (a refinement
+        # ends where the next starts, the fitted pose is rendered for its overlap and its
+        # contour): for the call, both draw through a memo of the latest silhouettes
+        outer, saved = self._memo, tr.renderer
+        self._memo = tr.renderer = _PoseMemo(self.renderer)
+        try:
+            return self._register(frame_bgr, model, rect, exclusion, mask, tr, min_iou,
+                                  resegment_rounds)
+        finally:
+            self._memo, tr.renderer = outer, saved
+
+    def _register(self, frame_bgr: np.ndarray, model: RigidModel,
+                  rect: tuple[int, int, int, int] | None, exclusion: np.ndarray | None,
+                  mask: np.ndarray | None, tr: RegionTracker, min_iou: float,
+                  resegment_rounds: int) -> Registration:
         k = self.intrinsics
-        tr = tracker or RegionTracker(k, TrackerSettings(), self.renderer)
         given = mask is not None
         if mask is not None:
             best = self._fit(frame_bgr, model, mask, exclusion, tr)
@@ -438,11 +522,11 @@ class Registrar:
             # colours from the fitted silhouette itself, not from the segmentation: what the
             # segment took in wrongly (a hand) is mostly outside the silhouette, so it becomes
             # background and the contour settles on the object's own edge
-            tr.init_histograms(frame_bgr, self.renderer(model, pose, k), exclusion)
+            tr.init_histograms(frame_bgr, self._render(model, pose, k), exclusion)
             pose = tr.refine(frame_bgr, model, pose, exclusion).pose
-        tr.init_histograms(frame_bgr, self.renderer(model, pose, k), exclusion)
+        tr.init_histograms(frame_bgr, self._render(model, pose, k), exclusion)
         if self.polish_rounds:
-            best = Registration(pose, best.mask, mask_iou(self.renderer(model, pose, k), best.mask),
+            best = Registration(pose, best.mask, mask_iou(self._render(model, pose, k), best.mask),
                                 best.template_score, tr.confidence(frame_bgr, model, pose,
                                                                    exclusion))
         return best
@@ -453,7 +537,7 @@ class Registrar:
         for _ in range(rounds):
             if best.iou >= 0.9:
                 break
-            prior = self.renderer(model, best.pose, self.intrinsics)
+            prior = self._render(model, best.pose, self.intrinsics)
             try:
                 mask2 = grabcut_mask(frame_bgr, exclusion=exclusion, prior=prior)
                 again = self._fit(frame_bgr, model, mask2, exclusion, tr)
@@ -472,10 +556,10 @@ class Registrar:
         tr.init_histograms(frame_bgr, mask, exclusion)
         best: Registration | None = None
         for R, score in self.bank(model).match(mask, self.top_k):
-            pose = pose_from_rotation(model, R, mask, k, self.renderer)
+            pose = pose_from_rotation(model, R, mask, k, self._render)
             for _ in range(3):
                 pose = tr.refine(frame_bgr, model, pose, exclusion).pose
-            iou = mask_iou(self.renderer(model, pose, k), mask)
+            iou = mask_iou(self._render(model, pose, k), mask)
             if best is None or iou > best.iou:
                 conf = tr.confidence(frame_bgr, model, pose, exclusion)
                 best = Registration(pose, mask, iou, score, conf)

@@ -432,3 +432,121 @@ class GLMaskRenderer:
         for _, r in self._renderers.values():
             r.release()  # type: ignore[attr-defined]
         self._renderers.clear()
+
+
+_ATLAS_VERT = """
+#version 330
+uniform mat4 u_mvp;
+in vec3 in_pos;
+void main() { gl_Position = u_mvp * vec4(in_pos, 1.0); }
+"""
+_ATLAS_FRAG = """
+#version 330
+out float f_mask;
+void main() { f_mask = 1.0; }
+"""
+
+
+class AtlasMaskRenderer:
+    """Many silhouettes drawn as tiles of one GL framebuffer and read back once per filled
+    atlas.
+
+    On llvmpipe most of a mask's cost is the read-back's synchronisation, not the drawing:
+    a 160 px view costs ~0.5 ms as its own render + read (a 640x360 one ~1 ms) and a small
+    fraction of that as one tile of an atlas. Rasterised like the pipeline's GL masks (no
+    culling, the same pixel-centre projection and near / far planes), so a tile matches the
+    per-view render up to the odd edge pixel (the tile offset changes float rounding).
+    Meshes are uploaded once per part and kept until :meth:`release`.
+    """
+
+    def __init__(self, ctx: object, max_side_px: int = 4096) -> None:
+        import moderngl
+
+        assert isinstance(ctx, moderngl.Context)
+        self.ctx = ctx
+        self.side = min(max_side_px, int(ctx.info.get("GL_MAX_RENDERBUFFER_SIZE", max_side_px)),
+                        int(ctx.info.get("GL_MAX_VIEWPORT_DIMS", (max_side_px,))[0]))
+        self.prog = ctx.program(vertex_shader=_ATLAS_VERT, fragment_shader=_ATLAS_FRAG)
+        self.color = ctx.renderbuffer((self.side, self.side), 1, dtype="f1")
+        self.fbo = ctx.framebuffer([self.color])
+        # id(part) -> (part, vbo, vao, diameter); the part is kept so its id stays unique
+        self._meshes: dict[int, tuple[MeshPart, object, object, float]] = {}
+
+    def fits(self, k: Intrinsics) -> bool:
+        return k.width <= self.side and k.height <= self.side
+
+    def _mesh(self, part: MeshPart) -> tuple[object, float]:
+        hit = self._meshes.get(id(part))
+        if hit is None or hit[0] is not part:
+            tri = part.vertices[part.faces].reshape(-1, 3).astype(np.float32)
+            vbo = self.ctx.buffer(tri.tobytes())
+            vao = self.ctx.vertex_array(self.prog, [(vbo, "3f", "in_pos")])
+            diam = max(float(np.linalg.norm(np.ptp(part.vertices, 0))), 1e-6)
+            hit = (part, vbo, vao, diam)
+            self._meshes[id(part)] = hit
+        return hit[2], hit[3]
+
+    def render(self, parts: Sequence[MeshPart], poses: Sequence[np.ndarray], k: Intrinsics,
+               union: bool = False) -> np.ndarray:
+        """(len(poses), len(parts), H, W) uint8 0/1: every part alone at every pose; with
+        ``union``, (len(poses), H, W): all the parts together (a model's silhouette)."""
+        import moderngl
+
+        from extractor.render.projection import opengl_projection
+
+        w, h = k.width, k.height
+        if not self.fits(k):
+            raise ValueError(f"{w}x{h} views do not fit a {self.side} px atlas")
+        cols, rows = self.side // w, self.side // h
+        per_atlas = cols * rows
+        groups = [list(range(len(parts)))] if union else [[i] for i in range(len(parts))]
+        out = np.zeros((len(poses), len(groups), h, w), np.uint8)
+        jobs = [(v, g) for v in range(len(poses)) for g in range(len(groups))]
+        meshes = []
+        for part in parts:
+            vao, diam = self._mesh(part)
+            # the near / far planes of the pipeline's mask renderer (extractor.pipeline)
+            meshes.append((vao, opengl_projection(k, 1e-3 * diam, 1e3 * diam + 10)))
+        previous = self.ctx.fbo
+        try:
+            self.fbo.use()
+            self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+            mvp_u = self.prog["u_mvp"]
+            for start in range(0, len(jobs), per_atlas):
+                batch = jobs[start:start + per_atlas]
+                used_cols = min(cols, len(batch))
+                used_rows = (len(batch) + cols - 1) // cols
+                # clear only what this batch uses (a full 4096 px clear costs milliseconds)
+                self.ctx.viewport = (0, 0, self.side, self.side)
+                self.ctx.scissor = (0, 0, used_cols * w, used_rows * h)
+                self.fbo.clear(0.0)
+                for i, (v, g) in enumerate(batch):
+                    x0, y0 = (i % cols) * w, (i // cols) * h
+                    self.ctx.viewport = (x0, y0, w, h)
+                    self.ctx.scissor = (x0, y0, w, h)  # no spill into the neighbours
+                    T = np.asarray(poses[v], np.float64)
+                    for p in groups[g]:
+                        vao, proj = meshes[p]
+                        mvp_u.write((proj @ T).T.astype("f4").tobytes())  # type: ignore[union-attr]
+                        vao.render(moderngl.TRIANGLES)  # type: ignore[attr-defined]
+                raw = self.fbo.read(viewport=(0, 0, used_cols * w, used_rows * h),
+                                    components=1, dtype="f1")
+                img = np.frombuffer(raw, np.uint8).reshape(used_rows * h, used_cols * w) > 127
+                tiles = img.reshape(used_rows, h, used_cols, w).transpose(0, 2, 1, 3).reshape(
+                    used_rows * used_cols, h, w)
+                for i, (v, g) in enumerate(batch):
+                    out[v, g] = tiles[i]
+        finally:
+            self.ctx.scissor = None
+            (previous or self.ctx.detect_framebuffer(0)).use()
+        return out[:, 0] if union else out
+
+    def release(self) -> None:
+        if self.ctx.fbo is self.fbo:
+            self.ctx.detect_framebuffer(0).use()
+        for _, vbo, vao, _ in self._meshes.values():
+            vao.release()  # type: ignore[attr-defined]
+            vbo.release()  # type: ignore[attr-defined]
+        self._meshes.clear()
+        for o in (self.fbo, self.color, self.prog):
+            o.release()

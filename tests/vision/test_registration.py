@@ -26,12 +26,12 @@ from tests.vision.rigid_scenes import (
 
 
 @pytest.fixture(scope="module")
-def model():  # type: ignore[no-untyped-def]
+def model():
     return toy_model()
 
 
 @pytest.fixture(scope="module")
-def registrar(model):  # type: ignore[no-untyped-def]
+def registrar(model):
     reg = Registrar(K_640)
     reg.bank(model)  # built once for the module
     return reg
@@ -61,7 +61,7 @@ def test_normalised_mask_is_invariant_to_position_and_scale() -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 2, 3])
-def test_registration_recovers_a_known_pose(model, registrar, seed: int) -> None:  # type: ignore[no-untyped-def]
+def test_registration_recovers_a_known_pose(model, registrar, seed: int) -> None:
     rng = np.random.default_rng(seed)
     truth = random_pose(rng)
     img = frame(model, truth, K_640, rng, background(rng))
@@ -78,7 +78,7 @@ def test_registration_recovers_a_known_pose(model, registrar, seed: int) -> None
     assert reg.confidence > 0.7
 
 
-def test_template_bank_has_the_true_view_among_its_picks(model) -> None:  # type: ignore[no-untyped-def]
+def test_template_bank_has_the_true_view_among_its_picks(model) -> None:
     bank = TemplateBank.build(model, n_views=120, n_inplane=24)
     rng = np.random.default_rng(7)
     truth = random_pose(rng)
@@ -101,7 +101,7 @@ def test_rectangle_outside_the_frame_is_rejected() -> None:
         grabcut_mask(img, rect=(600, 300, 100, 100))
 
 
-def test_subset_banks_reuse_the_part_views(model) -> None:  # type: ignore[no-untyped-def]
+def test_subset_banks_reuse_the_part_views(model) -> None:
     from extractor.vision.registration import ViewMasks
 
     views = ViewMasks(model, n_views=40)
@@ -118,3 +118,40 @@ def test_subset_banks_reuse_the_part_views(model) -> None:  # type: ignore[no-un
     reg.bank(model)
     reg.bank(no_rod)
     assert len(reg._views) == 1  # one rendering pass served both
+
+
+def test_atlas_views_match_per_view_gl_renders(gl, model) -> None:
+    from extractor.pipeline.gl_masks import GLMaskRenderer
+    from extractor.vision.registration import ViewMasks
+
+    masks = GLMaskRenderer(gl, model, max_px=256)
+    try:
+        atlas = ViewMasks(model, n_views=60, renderer=masks)  # auto: the renderer has a ctx
+        loop = ViewMasks(model, n_views=60, renderer=masks, atlas=False)
+    finally:
+        masks.release()
+    a = np.unpackbits(atlas.packed, axis=-1)
+    b = np.unpackbits(loop.packed, axis=-1)
+    assert b.sum() > 1000
+    # every part of every view: the same silhouette up to the odd edge pixel (float rounding
+    # of the tile offset in the viewport transform)
+    assert (a != b).sum() <= 1e-3 * b.sum()
+    per_tile = b.reshape(len(b), -1, b.shape[-1]).sum(-1)
+    assert (per_tile > 0).all()
+
+
+def test_template_bank_is_the_per_template_normalisation(model) -> None:
+    from extractor.vision.registration import ViewMasks, _rot_z
+
+    views = ViewMasks(model, n_views=20)
+    bank = TemplateBank.from_views(views, model, n_inplane=12, size_px=24)
+    i = 0
+    for R_view, mask in zip(views.rotations, views.union(model), strict=True):
+        for j in range(12):
+            a = 30.0 * j
+            t = normalise_mask(mask, 24, a)
+            assert t is not None
+            assert np.array_equal(bank.templates[i], t.ravel())
+            assert np.allclose(bank.rotations[i], _rot_z(-np.radians(a)) @ R_view)
+            i += 1
+    assert i == len(bank.templates)

@@ -10,7 +10,9 @@ the truth hand mask as exclusion). The baseline is ``extractor/vision/registrati
 load, interleaved; figures are medians of ``--reps`` runs.
 
 Printed per variant: the first call of a fresh Registrar (it builds the view bank, as once per
-video) and a second call on the same Registrar (a re-registration), CPU and wall seconds, the
+video) and a second call on the same Registrar (a re-registration), CPU and wall seconds of
+the whole register_first and wall seconds inside Registrar.register (the rest is
+register_first's own work: the colour mask, the turned candidates and their scores), the
 ratio new/old, and how far the new pose is from the baseline's (rotation degrees, translation
 relative to the model's diameter).
 """
@@ -103,35 +105,50 @@ def main() -> int:
     visible = np.ones(len(rigid.parts), bool)
     cols = [colours[p] for p in sorted(colours)]
 
-    def run(mod: types.ModuleType) -> tuple[float, float, float, float, np.ndarray]:
+    def run(mod: types.ModuleType) -> tuple[list[float], np.ndarray]:
         pipeline_register.grabcut_mask = mod.grabcut_mask
         tracker = RegionTracker(k, TrackerSettings(), masks)
         registrar = mod.Registrar(k, renderer=masks)
+        inside = [0.0]
+        register = registrar.register
+
+        def timed(*a: object, **kw: object) -> object:
+            w0 = time.perf_counter()
+            try:
+                return register(*a, **kw)
+            finally:
+                inside[0] += time.perf_counter() - w0
+
+        registrar.register = timed
         out = []
         pose = np.eye(4)
         for _ in range(2):  # first call builds the bank; the second is a re-registration
             c0, w0 = time.process_time(), time.perf_counter()
+            inside[0] = 0.0
             pose = pipeline_register.register_first(frame, rigid, registrar, tracker, renderer,
                                                     k, visible, cols, exclusion=hands).pose
-            out += [time.process_time() - c0, time.perf_counter() - w0]
-        return out[0], out[1], out[2], out[3], pose
+            out += [time.process_time() - c0, time.perf_counter() - w0, inside[0]]
+        if hasattr(registrar, "release"):
+            registrar.release()
+        return out, pose
 
-    times: dict[str, list[tuple[float, float, float, float]]] = {v: [] for v in variants}
+    times: dict[str, list[list[float]]] = {v: [] for v in variants}
     poses: dict[str, np.ndarray] = {}
     run(variants["new"])  # warm-up: GL programs, imports
     for r in range(args.reps):
         order = list(variants) if r % 2 == 0 else list(variants)[::-1]
         for name in order:
-            *t, poses[name] = run(variants[name])
-            times[name].append((t[0], t[1], t[2], t[3]))
+            t, poses[name] = run(variants[name])
+            times[name].append(t)
     pipeline_register.grabcut_mask = current.grabcut_mask
     masks.release()
     renderer.release()
     ctx.release()
 
-    med = {v: [statistics.median(t[i] for t in times[v]) for i in range(4)] for v in variants}
-    labels = ["first call CPU s", "first call wall s", "re-registration CPU s",
-              "re-registration wall s"]
+    labels = ["first call CPU s", "first call wall s", "  in Registrar.register s",
+              "re-registration CPU s", "re-registration wall s", "  in Registrar.register s"]
+    med = {v: [statistics.median(t[i] for t in times[v]) for i in range(len(labels))]
+           for v in variants}
     print(f"registration of the last frame ({info.work_width}x{info.work_height}), "
           f"{args.reps} interleaved reps, medians; baseline = {args.baseline_rev}")
     for i, lab in enumerate(labels):

@@ -21,6 +21,7 @@ and ORB descriptors (the OpenCV box): ORB matching and PnP with RANSAC.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -108,8 +109,13 @@ def auto_rect(frame_bgr: np.ndarray, exclusion: np.ndarray | None = None
 
 def grabcut_mask(frame_bgr: np.ndarray, rect: tuple[int, int, int, int] | None = None,
                  exclusion: np.ndarray | None = None, iterations: int = 4,
-                 max_side_px: int = 360, prior: np.ndarray | None = None) -> np.ndarray:
+                 max_side_px: int = 240, prior: np.ndarray | None = None) -> np.ndarray:
     """(H, W) uint8 0/1 object mask by GrabCut, run at most ``max_side_px`` wide for speed.
+
+    GrabCut's cost grows faster than its pixel count (colour models, graph, max-flow over
+    all of it): at 240 px it takes about a third of the time at 360 px, and its masks stay
+    within ~0.01 IoU of the truth masks of synthetic frames either way (the fit refines the
+    pose against the frame itself afterwards, not against this mask).
 
     Started from ``rect`` (probably object inside, surely background outside) or, given a
     ``prior`` silhouette (a rendering of the model at a first pose), from that silhouette:
@@ -193,6 +199,10 @@ def normalise_mask(mask: np.ndarray, size_px: int, angle_deg: float = 0.0,
                           if scale < 1 else cv2.INTER_LINEAR)
 
 
+def _is_gl_context(ctx: object) -> bool:
+    return type(ctx).__name__ == "Context" and type(ctx).__module__ == "moderngl"
+
+
 class ViewMasks:
     """Silhouettes of a model's parts from ``n_views`` directions, kept per part (bit-packed).
 
@@ -224,7 +234,7 @@ class ViewMasks:
         if atlas is None:
             # a GL renderer (it exposes its moderngl context) draws the bank as atlas tiles:
             # one read-back per few hundred views instead of one per view and part
-            atlas = type(ctx).__name__ == "Context" and type(ctx).__module__ == "moderngl"
+            atlas = _is_gl_context(ctx)
         if atlas:
             gl = AtlasMaskRenderer(ctx)
             try:
@@ -341,10 +351,12 @@ def rotation_error_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
 
 
 def _bbox(mask: np.ndarray) -> tuple[float, float, float, float] | None:
-    ys, xs = np.nonzero(mask)
-    if len(xs) == 0:
+    """(x0, y0, x1, y1) around the mask's non-zero pixels (x1, y1 exclusive), or None."""
+    m = mask if mask.dtype == np.uint8 else (mask != 0).astype(np.uint8)
+    x, y, w, h = cv2.boundingRect(np.ascontiguousarray(m))  # ~10x faster than np.nonzero
+    if w == 0 or h == 0:
         return None
-    return float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1)
+    return float(x), float(y), float(x + w), float(y + h)
 
 
 def _ray_rotation(k: Intrinsics, u: float, v: float) -> np.ndarray:
@@ -362,33 +374,48 @@ def _ray_rotation(k: Intrinsics, u: float, v: float) -> np.ndarray:
 def pose_from_rotation(model: RigidModel, R_view: np.ndarray, mask: np.ndarray, k: Intrinsics,
                        renderer: MaskRenderer = render_mask, rounds: int = 3) -> np.ndarray:
     """Place the model, seen as in its template, where the mask's bounding rectangle is."""
+    return poses_from_rotations(model, [R_view], mask, k, renderer, rounds)[0]
+
+
+def poses_from_rotations(model: RigidModel, R_views: list[np.ndarray], mask: np.ndarray,
+                         k: Intrinsics, renderer: MaskRenderer = render_mask, rounds: int = 3,
+                         prefetch: Callable[[list[np.ndarray]], None] | None = None
+                         ) -> list[np.ndarray]:
+    """:func:`pose_from_rotation` of several rotations in lockstep: each round's renderings
+    of all of them can be drawn together (``prefetch``, given the round's poses)."""
     qb = _bbox(mask)
     if qb is None:
         raise RegistrationError("object not found: the mask is empty")
     q_w, q_h = qb[2] - qb[0], qb[3] - qb[1]
     q_c = ((qb[0] + qb[2]) / 2 - 0.5, (qb[1] + qb[3]) / 2 - 0.5)
-    z = k.fx * model.diameter / (0.5 * min(k.width, k.height))
-    u, v = q_c
+    z0 = k.fx * model.diameter / (0.5 * min(k.width, k.height))
+    state = [[q_c[0], q_c[1], z0] for _ in R_views]  # u, v, z of each
     centre = model.centre
-    T = np.eye(4)
+    out = [np.eye(4) for _ in R_views]
     for _ in range(rounds):
-        R = _ray_rotation(k, u, v) @ R_view
-        ray = np.array([(u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0])
-        T = np.eye(4)
-        T[:3, :3] = R
-        T[:3, 3] = ray * z - R @ centre
-        rb = _bbox(renderer(model, T, k))
-        if rb is None:
-            z *= 1.5
-            continue
-        r_w, r_h = rb[2] - rb[0], rb[3] - rb[1]
-        ratio = math.sqrt((q_w * q_h) / max(r_w * r_h, 1.0))
-        r_c = ((rb[0] + rb[2]) / 2 - 0.5, (rb[1] + rb[3]) / 2 - 0.5)
-        # move the projected centre by the offset between the rectangles' centres, then scale
-        u += q_c[0] - r_c[0]
-        v += q_c[1] - r_c[1]
-        z /= ratio
-    return T
+        for i, R_view in enumerate(R_views):
+            u, v, z = state[i]
+            R = _ray_rotation(k, u, v) @ R_view
+            ray = np.array([(u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0])
+            T = np.eye(4)
+            T[:3, :3] = R
+            T[:3, 3] = ray * z - R @ centre
+            out[i] = T
+        if prefetch is not None:
+            prefetch(out)
+        for i, T in enumerate(out):
+            u, v, z = state[i]
+            rb = _bbox(renderer(model, T, k))
+            if rb is None:
+                state[i][2] = z * 1.5
+                continue
+            r_w, r_h = rb[2] - rb[0], rb[3] - rb[1]
+            ratio = math.sqrt((q_w * q_h) / max(r_w * r_h, 1.0))
+            r_c = ((rb[0] + rb[2]) / 2 - 0.5, (rb[1] + rb[3]) / 2 - 0.5)
+            # move the projected centre by the offset between the rectangles' centres, then
+            # scale
+            state[i] = [u + (q_c[0] - r_c[0]), v + (q_c[1] - r_c[1]), z / ratio]
+    return out
 
 
 @dataclass(frozen=True)
@@ -401,31 +428,74 @@ class Registration:
 
 
 class _PoseMemo:
-    """A MaskRenderer that keeps its last few silhouettes by (model, pose, intrinsics).
+    """A MaskRenderer that keeps its latest silhouettes by (model, pose, intrinsics).
 
-    The masks it hands out are read-only: one array may be returned to several callers.
+    With an atlas (the renderer is a GL one), what it draws itself it draws there: only the
+    rectangle around the object (~3x cheaper than a full frame on llvmpipe), and with
+    :meth:`prefetch` many poses as tiles of one read-back. The first drawing of each model is
+    checked against the renderer's own (a renderer may draw some models differently, e.g.
+    fall back to software); a mismatch leaves that model to the renderer. The masks it hands
+    out are read-only: one array may go to several callers.
     """
 
-    def __init__(self, renderer: MaskRenderer, size: int = 8) -> None:
+    def __init__(self, renderer: MaskRenderer, atlas: AtlasMaskRenderer | None = None,
+                 size: int = 32) -> None:
         self.renderer = renderer
+        self.atlas = atlas
         self.size = size
         # the model is kept with its entry, so its id() cannot be reused while cached
         self.entries: dict[tuple[int, bytes, Intrinsics], tuple[RigidModel, np.ndarray]] = {}
+        self._atlas_ok: dict[int, tuple[RigidModel, bool]] = {}
         self.hits = self.misses = 0
 
+    @staticmethod
+    def _key(model: RigidModel, T: np.ndarray, k: Intrinsics) -> tuple[int, bytes, Intrinsics]:
+        return id(model), np.asarray(T, np.float64).tobytes(), k
+
+    def _put(self, key: tuple[int, bytes, Intrinsics], model: RigidModel, mask: np.ndarray
+             ) -> None:
+        mask.setflags(write=False)
+        while len(self.entries) >= self.size:
+            del self.entries[next(iter(self.entries))]
+        self.entries[key] = (model, mask)
+
+    def _atlas_for(self, model: RigidModel, T: np.ndarray, k: Intrinsics
+                   ) -> tuple[AtlasMaskRenderer | None, np.ndarray | None]:
+        """The atlas if it may draw ``model``, and the renderer's mask if it checked now."""
+        if self.atlas is None or not self.atlas.fits(k):
+            return None, None
+        hit = self._atlas_ok.get(id(model))
+        if hit is not None and hit[0] is model:
+            return (self.atlas if hit[1] else None), None
+        own = self.renderer(model, T, k)
+        mine = self.atlas.render_models(model.parts, [T], k)[0]
+        differ = int(np.count_nonzero((own > 0) != (mine > 0)))
+        ok = differ <= 0.01 * max(int(np.count_nonzero(own)), 100)
+        self._atlas_ok[id(model)] = (model, ok)
+        return (self.atlas if ok else None), own
+
     def __call__(self, model: RigidModel, T_cam_model: np.ndarray, k: Intrinsics) -> np.ndarray:
-        key = (id(model), np.asarray(T_cam_model, np.float64).tobytes(), k)
+        key = self._key(model, T_cam_model, k)
         hit = self.entries.get(key)
         if hit is not None and hit[0] is model:
             self.hits += 1
             return hit[1]
         self.misses += 1
-        out = self.renderer(model, T_cam_model, k)
-        out.setflags(write=False)
-        if len(self.entries) >= self.size:
-            del self.entries[next(iter(self.entries))]
-        self.entries[key] = (model, out)
+        atlas, out = self._atlas_for(model, T_cam_model, k)
+        if out is None:
+            out = (atlas.render_models(model.parts, [T_cam_model], k)[0] if atlas is not None
+                   else self.renderer(model, T_cam_model, k))
+        self._put(key, model, out)
         return out
+
+    def prefetch(self, model: RigidModel, poses: list[np.ndarray], k: Intrinsics) -> None:
+        """Draw the silhouettes of ``poses`` together, for the calls that follow."""
+        todo = [T for T in poses if self._key(model, T, k) not in self.entries]
+        if len(todo) < 2 or self._atlas_for(model, todo[0], k)[0] is None:
+            return
+        assert self.atlas is not None
+        for T, m in zip(todo, self.atlas.render_models(model.parts, todo, k), strict=True):
+            self._put(self._key(model, T, k), model, m)
 
 
 @dataclass
@@ -442,6 +512,21 @@ class Registrar:
     _banks: dict[int, tuple[RigidModel, TemplateBank]] = field(default_factory=dict)
     _views: list[ViewMasks] = field(default_factory=list)
     _memo: _PoseMemo | None = field(default=None, repr=False)
+    # tiles for the fit's batched renderings; None until first needed, False without GL
+    _atlas: AtlasMaskRenderer | bool | None = field(default=None, repr=False)
+
+    def _gl_atlas(self) -> AtlasMaskRenderer | None:
+        """The atlas for batched renderings, when the renderer is a GL one (has ``ctx``)."""
+        if self._atlas is None:
+            ctx = getattr(self.renderer, "ctx", None)
+            self._atlas = AtlasMaskRenderer(ctx) if _is_gl_context(ctx) else False
+        return self._atlas if isinstance(self._atlas, AtlasMaskRenderer) else None
+
+    def release(self) -> None:
+        """Free the GL objects of the batched renderings (the registrar can go on, without)."""
+        if isinstance(self._atlas, AtlasMaskRenderer):
+            self._atlas.release()
+        self._atlas = False
 
     def _render(self, model: RigidModel, pose: np.ndarray, k: Intrinsics) -> np.ndarray:
         return (self._memo or self.renderer)(model, pose, k)
@@ -474,7 +559,7 @@ class Registrar:
         # ends where the next starts, the fitted pose is rendered for its overlap and its
         # contour): for the call, both draw through a memo of the latest silhouettes
         outer, saved = self._memo, tr.renderer
-        self._memo = tr.renderer = _PoseMemo(self.renderer)
+        self._memo = tr.renderer = _PoseMemo(self.renderer, self._gl_atlas())
         try:
             return self._register(frame_bgr, model, rect, exclusion, mask, tr, min_iou,
                                   resegment_rounds)
@@ -554,17 +639,52 @@ class Registrar:
         if mask.sum() < 50:
             raise RegistrationError("object not found: the object mask is nearly empty")
         tr.init_histograms(frame_bgr, mask, exclusion)
+        picks = self.bank(model).match(mask, self.top_k)
+        memo = self._memo
+        # with a GL atlas and a tracker that renders a silhouette per Newton step, the
+        # candidates move in lockstep so that each step's renderings of all of them are one
+        # atlas draw and one read-back; the arithmetic per candidate is the same (the
+        # histograms stay fixed during the fit, and refine's final confidence is unused)
+        batched = (memo is not None and memo.atlas is not None and len(picks) > 1
+                   and _direct_contours(tr, model))
+        if batched:
+            assert memo is not None
+
+            def prefetch(poses: list[np.ndarray]) -> None:
+                memo.prefetch(model, poses, k)
+
+            poses = poses_from_rotations(model, [R for R, _ in picks], mask, k, self._render,
+                                         prefetch=prefetch)
+            scales = [int(sc) for sc in tr.settings.scales_px]
+            for _ in range(3):  # three refine calls, as below
+                for scale in scales:
+                    prefetch(poses)
+                    poses = [tr._newton_step(frame_bgr, model, pose, scale, exclusion)[0]
+                             for pose in poses]
+            prefetch(poses)
+        else:
+            poses = []
+            for R, _ in picks:
+                pose = pose_from_rotation(model, R, mask, k, self._render)
+                for _ in range(3):
+                    pose = tr.refine(frame_bgr, model, pose, exclusion).pose
+                poses.append(pose)
         best: Registration | None = None
-        for R, score in self.bank(model).match(mask, self.top_k):
-            pose = pose_from_rotation(model, R, mask, k, self._render)
-            for _ in range(3):
-                pose = tr.refine(frame_bgr, model, pose, exclusion).pose
+        for (_, score), pose in zip(picks, poses, strict=True):
             iou = mask_iou(self._render(model, pose, k), mask)
             if best is None or iou > best.iou:
                 conf = tr.confidence(frame_bgr, model, pose, exclusion)
                 best = Registration(pose, mask, iou, score, conf)
         assert best is not None
         return best
+
+
+def _direct_contours(tr: RegionTracker, model: RigidModel) -> bool:
+    """Whether the tracker samples contours from a fresh silhouette per step (its rule in
+    RegionTracker.contour); with cached contour views there is nothing to batch."""
+    s = tr.settings
+    return s.contour_source == "direct" or (s.contour_source == "auto"
+                                            and len(model.faces) <= s.views_above_faces)
 
 
 # -- descriptors (ORB + PnP) --------------------------------------------------------------

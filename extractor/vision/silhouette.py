@@ -541,6 +541,81 @@ class AtlasMaskRenderer:
             (previous or self.ctx.detect_framebuffer(0)).use()
         return out[:, 0] if union else out
 
+    def render_models(self, parts: Sequence[MeshPart], poses: Sequence[np.ndarray],
+                      k: Intrinsics, margin_px: int = 3) -> list[np.ndarray]:
+        """(H, W) uint8 0/1 silhouettes of all ``parts`` together at each pose.
+
+        Only the rectangle around each pose's projected vertices is drawn (shelf-packed as
+        tiles; the object is usually a small share of the frame, and drawing, clearing and
+        reading back cost per pixel), then pasted into an empty frame.
+        """
+        import moderngl
+
+        from extractor.render.projection import opengl_projection
+
+        verts = np.concatenate([p.vertices for p in parts])
+        boxes: list[tuple[int, int, int, int]] = []
+        for T in poses:
+            pc = transform(np.asarray(T, np.float64), verts)
+            if (pc[:, 2] <= _NEAR).any():
+                boxes.append((0, 0, k.width, k.height))  # crosses the camera plane: all of it
+                continue
+            uv = project(k, pc)
+            lo = np.floor(uv.min(0)).astype(np.int64) - margin_px
+            hi = np.ceil(uv.max(0)).astype(np.int64) + margin_px + 1
+            x0, y0 = max(0, int(lo[0])), max(0, int(lo[1]))
+            x1, y1 = min(k.width, int(hi[0])), min(k.height, int(hi[1]))
+            boxes.append((x0, y0, max(0, x1 - x0), max(0, y1 - y0)))
+        out = [np.zeros((k.height, k.width), np.uint8) for _ in poses]
+        meshes = [self._mesh(p) for p in parts]
+        # shelf packing: left to right in rows as tall as their tallest tile
+        placed: list[list[tuple[int, int, int]]] = [[]]  # per atlas: (pose, ax, ay)
+        ax = ay = row_h = 0
+        for i, (_, _, w, h) in enumerate(boxes):
+            if w == 0 or h == 0:
+                continue
+            if ax + w > self.side:
+                ax, ay, row_h = 0, ay + row_h, 0
+            if ay + h > self.side:
+                placed.append([])
+                ax = ay = row_h = 0
+            placed[-1].append((i, ax, ay))
+            ax += w
+            row_h = max(row_h, h)
+        previous = self.ctx.fbo
+        try:
+            self.fbo.use()
+            self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+            mvp_u = self.prog["u_mvp"]
+            for batch in placed:
+                if not batch:
+                    continue
+                used_w = max(ax_ + boxes[i][2] for i, ax_, _ in batch)
+                used_h = max(ay_ + boxes[i][3] for i, _, ay_ in batch)
+                self.ctx.viewport = (0, 0, self.side, self.side)
+                self.ctx.scissor = (0, 0, used_w, used_h)
+                self.fbo.clear(0.0)
+                for i, ax_, ay_ in batch:
+                    x0, y0, w, h = boxes[i]
+                    crop = Intrinsics(k.fx, k.fy, k.cx - x0, k.cy - y0, w, h)
+                    self.ctx.viewport = (ax_, ay_, w, h)
+                    self.ctx.scissor = (ax_, ay_, w, h)
+                    T = np.asarray(poses[i], np.float64)
+                    for vao, diam in meshes:
+                        # the near / far planes of the pipeline's mask renderer
+                        proj = opengl_projection(crop, 1e-3 * diam, 1e3 * diam + 10)
+                        mvp_u.write((proj @ T).T.astype("f4").tobytes())  # type: ignore[union-attr]
+                        vao.render(moderngl.TRIANGLES)  # type: ignore[attr-defined]
+                raw = self.fbo.read(viewport=(0, 0, used_w, used_h), components=1, dtype="f1")
+                img = np.frombuffer(raw, np.uint8).reshape(used_h, used_w)
+                for i, ax_, ay_ in batch:
+                    x0, y0, w, h = boxes[i]
+                    out[i][y0:y0 + h, x0:x0 + w] = img[ay_:ay_ + h, ax_:ax_ + w] > 127
+        finally:
+            self.ctx.scissor = None
+            (previous or self.ctx.detect_framebuffer(0)).use()
+        return out
+
     def release(self) -> None:
         if self.ctx.fbo is self.fbo:
             self.ctx.detect_framebuffer(0).use()

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from extractor.vision.registration import (
     Registrar,
@@ -155,3 +157,95 @@ def test_template_bank_is_the_per_template_normalisation(model) -> None:
             assert np.allclose(bank.rotations[i], _rot_z(-np.radians(a)) @ R_view)
             i += 1
     assert i == len(bank.templates)
+
+
+@given(st.lists(st.tuples(st.integers(0, 39), st.integers(0, 29), st.integers(1, 12),
+                          st.integers(1, 12)), max_size=4))
+@settings(max_examples=60, deadline=None)
+def test_bbox_is_the_extent_of_the_non_zero_pixels(boxes: list[tuple[int, int, int, int]]
+                                                   ) -> None:
+    from extractor.vision.registration import _bbox
+
+    m = np.zeros((30, 40), np.uint8)
+    for x, y, w, h in boxes:
+        m[y:y + h, x:x + w] = 1
+    ys, xs = np.nonzero(m)
+    want = None if len(xs) == 0 else (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1)
+    assert _bbox(m) == want
+    assert _bbox(m.astype(bool)) == want
+
+
+def test_pose_memo_renders_each_pose_once_and_hands_out_read_only_masks(model) -> None:
+    from extractor.vision.registration import _PoseMemo
+
+    calls = []
+
+    def counting(m, T, k):
+        calls.append(T.copy())
+        return render_mask(m, T, k)
+
+    memo = _PoseMemo(counting, size=2)
+    a, b = random_pose(np.random.default_rng(1)), random_pose(np.random.default_rng(2))
+    first = memo(model, a, K_640)
+    assert np.array_equal(first, render_mask(model, a, K_640))
+    assert memo(model, a.copy(), K_640) is first and len(calls) == 1
+    assert not first.flags.writeable
+    memo(model, b, K_640)
+    memo(model, random_pose(np.random.default_rng(3)), K_640)  # evicts a (size 2)
+    memo(model, a, K_640)
+    assert len(calls) == 4
+    memo.prefetch(model, [a, b], K_640)  # no GL atlas: nothing drawn ahead
+    assert len(calls) == 4
+
+
+def test_cropped_atlas_silhouettes_match_the_gl_mask_renderer(gl, model) -> None:
+    from extractor.pipeline.gl_masks import GLMaskRenderer
+    from extractor.vision.silhouette import AtlasMaskRenderer
+
+    rng = np.random.default_rng(4)
+    poses = [random_pose(rng) for _ in range(5)]
+    edge = poses[0].copy()
+    edge[0, 3] += 0.55 * edge[2, 3]  # partly outside the frame: the crop is clipped
+    poses.append(edge)
+    masks = GLMaskRenderer(gl, model)
+    atlas = AtlasMaskRenderer(gl, max_side_px=1024)  # 1024: several atlases for six poses
+    try:
+        got = atlas.render_models(model.parts, poses, K_640)
+        single = atlas.render_models(model.parts, poses[:1], K_640)[0]
+        want = [masks(model, T, K_640) for T in poses]
+    finally:
+        atlas.release()
+        masks.release()
+    assert np.array_equal(single, got[0])
+    for g, w in zip(got, want, strict=True):
+        assert w.sum() > 500
+        assert np.count_nonzero(g != w) <= 1e-3 * w.sum()
+    assert want[-1][:, -1].sum() > 0  # the edge pose reaches the border
+
+
+@pytest.mark.slow
+def test_batched_fit_equals_the_one_by_one_fit(gl, model) -> None:
+    from extractor.pipeline.gl_masks import GLMaskRenderer
+    from extractor.vision.tracker import RegionTracker
+
+    rng = np.random.default_rng(5)
+    truth = random_pose(rng)
+    img = frame(model, truth, K_640, rng, background(rng))
+    gt_mask = render_mask(model, truth, K_640)
+    masks = GLMaskRenderer(gl, model)
+    try:
+        out = []
+        for batched in (True, False):
+            reg = Registrar(K_640, renderer=masks, n_views=120, n_inplane=24)
+            if not batched:
+                reg._atlas = False  # no GL atlas: every rendering by the renderer, one by one
+            out.append(reg.register(img, model, mask=gt_mask,
+                                    tracker=RegionTracker(K_640, renderer=masks)))
+            assert (reg._atlas is not False) == batched
+            reg.release()
+    finally:
+        masks.release()
+    a, b = out
+    assert rotation_error_deg(a.pose, b.pose) < 0.2
+    assert np.linalg.norm(a.pose[:3, 3] - b.pose[:3, 3]) < 2e-3 * model.diameter
+    assert abs(a.iou - b.iou) < 2e-3

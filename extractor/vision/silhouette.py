@@ -269,32 +269,36 @@ def _contour_candidates(model: RigidModel, sil: np.ndarray, ua: np.ndarray, ub: 
                         seg: np.ndarray, cum: np.ndarray, total: float, mask: np.ndarray,
                         n_cand: int, rng_offset: float
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    # (per candidate the same arithmetic as ever; both mask probes go through one lookup
+    # and the 3D points are interpolated for the kept candidates only: this runs at every
+    # Newton step of the tracker)
     s = (np.arange(n_cand) + rng_offset) * (total / n_cand)
     e = np.minimum(np.searchsorted(cum, s), len(seg) - 1)
-    t = np.clip((s - (cum[e] - seg[e])) / np.maximum(seg[e], 1e-12), 0.0, 1.0)
-    va, vb = model.vertices[sil[e, 0]], model.vertices[sil[e, 1]]
-    p_model = va + t[:, None] * (vb - va)
-    uv = ua[e] + t[:, None] * (ub[e] - ua[e])
-    d = (ub[e] - ua[e]) / np.maximum(seg[e], 1e-12)[:, None]
+    seg_e = seg[e]
+    t = np.clip((s - (cum[e] - seg_e)) / np.maximum(seg_e, 1e-12), 0.0, 1.0)
+    ua_e = ua[e]
+    duv = ub[e] - ua_e
+    uv = ua_e + t[:, None] * duv
+    d = duv / np.maximum(seg_e, 1e-12)[:, None]
     n = np.stack([d[:, 1], -d[:, 0]], 1)
 
     h, w = mask.shape
-
-    def at(p: np.ndarray) -> np.ndarray:
-        x = np.round(p[:, 0]).astype(np.int64)
-        y = np.round(p[:, 1]).astype(np.int64)
-        inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
-        out = np.zeros(len(p), bool)
-        out[inside] = mask[y[inside], x[inside]] > 0
-        return out
-
     delta = 2.0
-    plus, minus = at(uv + delta * n), at(uv - delta * n)
+    probes = np.concatenate([uv + delta * n, uv - delta * n])
+    x = np.round(probes[:, 0]).astype(np.int64)
+    y = np.round(probes[:, 1]).astype(np.int64)
+    inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+    full = np.zeros(len(probes), bool)
+    full[inside] = mask[y[inside], x[inside]] > 0
+    plus, minus = full[:n_cand], full[n_cand:]
     keep = plus != minus
-    n = np.where((plus & ~minus)[:, None], -n, n)
-    on_screen = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
-    keep &= on_screen
-    return p_model[keep], uv[keep], n[keep]
+    keep &= (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+    ek, tk = e[keep], t[keep]
+    va, vb = model.vertices[sil[ek, 0]], model.vertices[sil[ek, 1]]
+    p_model = va + tk[:, None] * (vb - va)
+    nk = n[keep]
+    nk = np.where((plus & ~minus)[keep][:, None], -nk, nk)
+    return p_model, uv[keep], nk
 
 
 def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray) -> np.ndarray:

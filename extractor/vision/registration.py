@@ -14,6 +14,13 @@
 4. The best few candidates are refined by the region tracker on the still frame and the one
    whose silhouette overlaps the GrabCut mask best wins.
 
+Speed (the pipeline registers at least once per video): with a GL mask renderer the bank's
+silhouettes are drawn as tiles of one framebuffer (one read-back per few hundred views), the
+fit's candidates are refined in lockstep so that each step's silhouettes of all of them are
+drawn together, and silhouettes are drawn only over the object's projected rectangle
+(silhouette.AtlasMaskRenderer); a memo lets the fit and the tracker share renderings of the
+same pose. benchmarks/registration.py compares with an older revision in the same process.
+
 :func:`pose_from_descriptors` is an alternative first pose for models that come with 3D points
 and ORB descriptors (the OpenCV box): ORB matching and PnP with RANSAC.
 """
@@ -181,8 +188,11 @@ def _view_rotation(direction: np.ndarray) -> np.ndarray:
     return np.stack([x, y, z])
 
 
+_FILL = 0.38  # sqrt(area) of a normalised silhouette, as a share of its side
+
+
 def normalise_mask(mask: np.ndarray, size_px: int, angle_deg: float = 0.0,
-                   fill: float = 0.38, moments: dict[str, float] | None = None
+                   fill: float = _FILL, moments: dict[str, float] | None = None
                    ) -> np.ndarray | None:
     """Centroid to the middle, sqrt(area) to ``fill * size_px``, rotated, float32 in [0, 1]."""
     mom = moments if moments is not None else cv2.moments(mask.astype(np.uint8),
@@ -303,7 +313,7 @@ class TemplateBank:
                 continue
             cx, cy = mom["m10"] / mom["m00"], mom["m01"] / mom["m00"]
             fcx, fcy = float(np.float32(cx)), float(np.float32(cy))  # cv2 takes a Point2f
-            scale = 0.38 * size_px / math.sqrt(mom["m00"])
+            scale = _FILL * size_px / math.sqrt(mom["m00"])
             flags = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
             src = mask.astype(np.float32)
             A = np.empty((2, 3))
@@ -500,7 +510,11 @@ class _PoseMemo:
 
 @dataclass
 class Registrar:
-    """Registration with a template bank cached per model (build once, register often)."""
+    """Registration with a template bank cached per model (build once, register often).
+
+    With a GL renderer it keeps a few GL objects (an atlas framebuffer, the meshes):
+    :meth:`release` frees them before the renderer's context goes.
+    """
 
     intrinsics: Intrinsics
     renderer: MaskRenderer = render_mask

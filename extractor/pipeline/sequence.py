@@ -68,9 +68,10 @@ class SequenceSettings:
     register_every: int = 60  # at most one re-registration attempt per this many frames
     lost_share: float = 0.6  # ... or under this share of the running good confidence
     hold_margin: float = 0.02  # the previous pose is kept when it beats the update by this
-    # a pose that is not confident while hands touch parts covering this share of the object
-    # is held (for at most hold_max_frames): a large part is being moved
-    handled_share_hold: float = 0.1
+    # a pose that is not confident while a hand touches a removable part covering this share
+    # of the object's silhouette is held (for at most hold_max_frames): a part that large
+    # drags the contour along when it moves; a wheel or a seat does not
+    handled_share_hold: float = 0.25
     hold_max_frames: int = 90
     object_band_px: int = 25  # background neighbourhood around the object for colour models
     stats_downscale: int = 2
@@ -158,7 +159,8 @@ class SequenceExtractor:
         self.model, self.graph, self.k = model, graph, k
         # the author's (or planner's) steps: a part's undetectable step-mates (the screws of
         # a shell, driven in from below where no camera sees them) leave with it
-        self.step_of = {p: frozenset(g) for g in (step_groups or []) for p in g}
+        self.step_groups = list(step_groups or [])
+        self.step_of = {p: frozenset(g) for g in self.step_groups for p in g}
         self.settings = settings or SequenceSettings()
         self.hands = hands
         self.ids = list(model.ids)
@@ -342,7 +344,7 @@ class SequenceExtractor:
         colourless: set[str] = set()  # cannot be told from its surroundings by colour
         suspects: set[str] = set()
         touched: set[str] = set()  # judged parts with hand pixels on their footprint
-        handled = 0.0  # share of the object's footprint in touched parts
+        handled = 0.0  # the largest touched part's share of the object's footprint
         held_parts: set[str] = set()  # the large touched parts when the current hold began
         touched_share: dict[str, float] = {}
         hold_run = 0
@@ -397,11 +399,12 @@ class SequenceExtractor:
                 # part has left or is back, instead of following the part's contour
                 # ... the hold lasts while the handled part is still thought present (in the
                 # hand, it moves with the hand, not with the camera); once it has been seen
-                # gone, only while the held pose explains the frame at least as well as the
-                # update does
+                # gone, while the hand is still over the object (carrying the part across
+                # it) or the held pose explains the frame at least as well as the update
                 in_hand = bool(held_parts & present)
                 holding = (handled >= s.handled_share_hold or (hold_run > 0 and (
-                    in_hand or held >= conf))) and hold_run < s.hold_max_frames
+                    in_hand or held >= conf or _hands_near(hands, footprint) > 0.02))) \
+                    and hold_run < s.hold_max_frames
                 if holding and hold_run == 0:  # the large part(s) being moved
                     held_parts = {q for q, sh in touched_share.items()
                                   if sh >= s.handled_share_hold} or \
@@ -499,11 +502,11 @@ class SequenceExtractor:
                 if len(hist) > 64:
                     del hist[:32]
             suspects = {p for p, o in observations.items() if o.verdict is Verdict.BELOW}
-            touched = touched_now
+            touched = touched_now & free  # only a removable part can be moving away
             total_px = sum(st[0] for st in stats.values())
             touched_share = {p: stats[self.index[p]][0] / total_px for p in touched} \
                 if total_px else {}
-            handled = sum(touched_share.values())
+            handled = max(touched_share.values(), default=0.0)
             if self.trace is not None:
                 for p, o in observations.items():
                     why[p] += " BELOW" if o.verdict is Verdict.BELOW else " judged"
@@ -553,9 +556,16 @@ class SequenceExtractor:
         # from the last tracked frame with confidence 0 (the poses cover every frame).
         for f in range(min(poses) - 1, -1, -1):
             poses[f], confs[f] = poses[f + 1].copy(), 0.0
-        # Whatever is still there at the first frame was placed before the video began
-        # (or never left): one step in the planner's order, earliest first.
-        rest = sorted(present, key=lambda p: self.ids.index(p))
+        # Whatever is still there at the first frame was placed before the video began (or
+        # was never seen leaving): the video says nothing of its order, so the steps (the
+        # author's, else the planner's) give it, earliest first, one step per step group.
+        order = {p: i for i, g in enumerate(self.step_groups) for p in g}
+        rest: list[list[str]] = []
+        for p in sorted(present, key=lambda q: (order.get(q, len(order)), self.ids.index(q))):
+            if rest and order.get(p, -1) == order.get(rest[-1][0], -2):
+                rest[-1].append(p)
+            else:
+                rest.append([p])
         seq = _assemble_steps(events, rest, n_frames)
         removal_frames = {p: f + 1 for p, f, _ in events}
         for _, f, inferred in events:
@@ -565,6 +575,16 @@ class SequenceExtractor:
         never_judged = set(self.ids) - seen_big
         return RecoveredSequence(seq, poses, confs, removal_frames, never_judged | colourless,
                                  registrations, hand_px, self.register_s, hand_stats)
+
+
+def _hands_near(hands: np.ndarray, footprint: np.ndarray, band_px: int = 24) -> float:
+    """Share of the object's neighbourhood (its footprint grown by ``band_px``) under hands,
+    at a quarter of the resolution (a coarse question)."""
+    fp = footprint[::4, ::4].astype(np.uint8)
+    b = max(1, band_px // 4)
+    near = cv2.dilate(fp, np.ones((2 * b + 1, 2 * b + 1), np.uint8)) > 0
+    n = int(np.count_nonzero(near))
+    return float(np.count_nonzero(hands[::4, ::4] & near)) / n if n else 0.0
 
 
 def _onset(history: list[tuple[int, float, float]], at: int, reference: float) -> int:
@@ -587,7 +607,7 @@ def _onset(history: list[tuple[int, float, float]], at: int, reference: float) -
     return onset
 
 
-def _assemble_steps(events: list[tuple[str, int, list[list[str]]]], rest: list[str],
+def _assemble_steps(events: list[tuple[str, int, list[list[str]]]], rest: list[list[str]],
                     n_frames: int) -> list[RecoveredStep]:
     """Removal events (backward order) -> assembly steps (forward order) with frame ranges.
 
@@ -596,8 +616,8 @@ def _assemble_steps(events: list[tuple[str, int, list[list[str]]]], rest: list[s
     assembly step was complete up to that frame. Inferred steps come right after it (they
     were removed just before it in the disassembly), sharing its window's end."""
     out: list[RecoveredStep] = []
-    if rest:
-        out.append(RecoveredStep(tuple(rest), (), (0, 0)))
+    for group in rest:
+        out.append(RecoveredStep(tuple(group), (), (0, 0)))
     prev_end = 0
     for pid, f, inferred in reversed(events):
         end = min(f + 1, n_frames - 1)

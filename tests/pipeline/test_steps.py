@@ -28,7 +28,7 @@ def test_parts_of_one_plan_step_apart_in_the_video_stay_apart() -> None:
 def test_removals_become_forward_steps_with_inferred_parts_after() -> None:
     # backward pass: block removed at frame 140 (the pin inferred just before it), cube at 93
     events = [("block", 140, [["pin"]]), ("cube", 93, [])]
-    steps = _assemble_steps(events, ["base"], 258)
+    steps = _assemble_steps(events, [["base"]], 258)
     assert [s.parts for s in steps] == [("base",), ("cube",), ("block",), ("pin",)]
     assert steps[3].inferred == ("pin",)
     assert steps[1].frames == (0, 94) and steps[2].frames == (94, 141)
@@ -37,3 +37,8 @@ def test_removals_become_forward_steps_with_inferred_parts_after() -> None:
 def test_kendall_tau_counts_swaps() -> None:
     assert kendall_tau({"a": 0, "b": 1, "c": 2}, {"a": 0, "b": 1, "c": 2}) == 1.0
     assert kendall_tau({"a": 0, "b": 1}, {"a": 1, "b": 0}) == -1.0
+
+
+def test_parts_never_seen_leaving_come_first_one_step_per_group() -> None:
+    steps = _assemble_steps([("cube", 93, [])], [["base"], ["axle_a", "axle_b"]], 258)
+    assert [s.parts for s in steps] == [("base",), ("axle_a", "axle_b"), ("cube",)]

@@ -14,7 +14,9 @@ video) and a second call on the same Registrar (a re-registration), CPU and wall
 the whole register_first and wall seconds inside Registrar.register (the rest is
 register_first's own work: the colour mask, the turned candidates and their scores), the
 ratio new/old, and how far the new pose is from the baseline's (rotation degrees, translation
-relative to the model's diameter).
+relative to the model's diameter). Then one tracker refine (5 Newton steps, one silhouette
+each) with the pipeline's GL masks vs silhouette.AtlasMaskRenderer as the tracker's renderer
+(drawn over the object's rectangle only), interleaved medians, and how far their poses differ.
 """
 
 from __future__ import annotations
@@ -141,6 +143,26 @@ def main() -> int:
             t, poses[name] = run(variants[name])
             times[name].append(t)
     pipeline_register.grabcut_mask = current.grabcut_mask
+
+    # the tracker's refine (5 Newton steps, a silhouette each) with the pipeline's GL masks
+    # vs the atlas drawn over the object's rectangle only (silhouette.AtlasMaskRenderer)
+    from extractor.vision.silhouette import AtlasMaskRenderer
+
+    atlas = AtlasMaskRenderer(ctx, max_side_px=2048)
+    start = poses["new"].copy()
+    start[:3, 3] += 0.02 * rigid.diameter
+    refine_t: dict[str, list[float]] = {"pipeline GL masks": [], "cropped atlas": []}
+    ends: dict[str, np.ndarray] = {}
+    pair = (("pipeline GL masks", masks), ("cropped atlas", atlas))
+    for r in range(max(3, args.reps)):
+        for name, rend in pair if r % 2 == 0 else pair[::-1]:
+            tr = RegionTracker(k, TrackerSettings(), rend)
+            tr.init_histograms(frame, rend(rigid, poses["new"], k), hands)
+            w0 = time.perf_counter()
+            for _ in range(10):
+                ends[name] = tr.refine(frame, rigid, start, hands).pose
+            refine_t[name].append((time.perf_counter() - w0) / 10)
+    atlas.release()
     masks.release()
     renderer.release()
     ctx.release()
@@ -157,6 +179,10 @@ def main() -> int:
     d_rot = angle_deg(poses["new"], poses["old"])
     d_t = float(np.linalg.norm(poses["new"][:3, 3] - poses["old"][:3, 3])) / rigid.diameter
     print(f"  pose new vs old: {d_rot:.2f} deg, translation {100 * d_t:.2f} % of the diameter")
+    a, b = (statistics.median(v) for v in refine_t.values())
+    e = ends["cropped atlas"], ends["pipeline GL masks"]
+    print(f"tracker refine (one call), pipeline GL masks {1e3 * a:.1f} ms, cropped atlas "
+          f"{1e3 * b:.1f} ms: ratio {b / a:.2f}; poses {angle_deg(*e):.3f} deg apart")
     return 0
 
 

@@ -545,6 +545,13 @@ class AtlasMaskRenderer:
             (previous or self.ctx.detect_framebuffer(0)).use()
         return out[:, 0] if union else out
 
+    def __call__(self, model: RigidModel, T_cam_model: np.ndarray, k: Intrinsics) -> np.ndarray:
+        """A :data:`MaskRenderer`: one pose, drawn over its projected rectangle only (frames
+        larger than the atlas go to :func:`render_mask`)."""
+        if not self.fits(k):
+            return render_mask(model, T_cam_model, k)
+        return self.render_models(model.parts, [T_cam_model], k)[0]
+
     def render_models(self, parts: Sequence[MeshPart], poses: Sequence[np.ndarray],
                       k: Intrinsics, margin_px: int = 3) -> list[np.ndarray]:
         """(H, W) uint8 0/1 silhouettes of all ``parts`` together at each pose.

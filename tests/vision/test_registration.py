@@ -211,7 +211,7 @@ def test_cropped_atlas_silhouettes_match_the_gl_mask_renderer(gl, model) -> None
     atlas = AtlasMaskRenderer(gl, max_side_px=1024)  # 1024: several atlases for six poses
     try:
         got = atlas.render_models(model.parts, poses, K_640)
-        single = atlas.render_models(model.parts, poses[:1], K_640)[0]
+        single = atlas(model, poses[0], K_640)  # as a MaskRenderer
         want = [masks(model, T, K_640) for T in poses]
     finally:
         atlas.release()

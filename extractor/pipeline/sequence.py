@@ -195,6 +195,7 @@ class SequenceExtractor:
     def close(self) -> None:
         self.renderer.release()
         self.stats_renderer.release()
+        self.registrar.release()  # its view-bank framebuffer and meshes, before the masks'
         self.masks.release()
 
     # -- helpers -------------------------------------------------------------------------

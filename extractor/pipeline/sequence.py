@@ -39,7 +39,7 @@ from extractor.pipeline.part_colours import PartColourModels, colour_bins
 from extractor.pipeline.register import FirstPose, register_first
 from extractor.render.renderer import Light, MeshPart, PartRenderer
 from extractor.vision.camera import Intrinsics
-from extractor.vision.inference import infer_hidden_removals
+from extractor.vision.inference import infer_hidden_removals, is_free
 from extractor.vision.registration import Registrar, RegistrationError
 from extractor.vision.removal import (
     PartObservation,
@@ -78,6 +78,8 @@ class SequenceSettings:
     confident: float = 0.8  # above this, the next frame gets the short Newton schedule
     confident_scales_px: tuple[int, ...] = (4, 2, 1)
     hypothesis_margin: float = 0.05  # a hypothesis must beat the full assembly by this
+    # ... and by this, in frames_below evaluations in a row, to count as the part's removal
+    hypothesis_evidence: float = 0.2
     # removal relative to each part's own level: P(O_k) of its first informative frames
     # (while it is surely present) is its reference; it is removed below
     # min(t_removed, removal_share * reference), and a reference under min_reference means
@@ -178,8 +180,8 @@ class SequenceExtractor:
         self.stats_renderer = PartRenderer(ctx, [MeshPart(p.vertices, p.faces, name=p.name)
                                                  for p in self.rigid.parts],
                                            self.ks.width, self.ks.height)
-        self.blockers = {pid: [frozenset(graph.names(b)) for b in graph.dirs[i].blockers]
-                         for i, pid in enumerate(self.ids)}
+        self.blockers = _grounded_blockers(graph, self.ids,
+                                           [p.vertices for p in self.rigid.parts])
         self.part_bounds = [np.stack([p.vertices.min(0), p.vertices.max(0)])
                             for p in self.rigid.parts]
         self.colours = PartColourModels(len(self.ids), self.settings.tracker.hist_bits)
@@ -261,7 +263,7 @@ class SequenceExtractor:
 
     # -- per-part evidence ---------------------------------------------------------------
     def _part_stats(self, part_index: np.ndarray, bins: np.ndarray, hands: np.ndarray
-                    ) -> dict[int, tuple[int, bool, float, float]]:
+                    ) -> dict[int, tuple[int, bool, bool, float, float]]:
         """Per visible part: (pixels, detectable footprint, hand share, P(O_k) over the
         footprint minus hands), all parts in one pass over the object's pixels."""
         ys, xs = np.nonzero(part_index >= 0)
@@ -278,15 +280,14 @@ class SequenceExtractor:
         rs = self.settings.removal
         need = rs.min_footprint_px / self.settings.stats_downscale
         need_px = rs.min_footprint_fill * need * need
-        out: dict[int, tuple[int, bool, float, float]] = {}
+        out: dict[int, tuple[int, bool, bool, float, float]] = {}
         for p in np.flatnonzero(count):
             sel = idx == p
             py, px = ys[sel], xs[sel]
-            big = bool(count[p] >= need_px and py.max() - py.min() + 1 >= need
-                       and px.max() - px.min() + 1 >= need)
+            big = bool(py.max() - py.min() + 1 >= need and px.max() - px.min() + 1 >= need)
             share = float(hand_n[p] / count[p])
             conf = float(diff_sum[p] / free_n[p]) if free_n[p] > 0 else 0.0
-            out[int(p)] = (int(count[p]), big, share, conf)
+            out[int(p)] = (int(count[p]), big, big and bool(count[p] >= need_px), share, conf)
         return out
 
     def _fit_hands(self, frame: Callable[[int], np.ndarray], frames: list[int],
@@ -316,6 +317,7 @@ class SequenceExtractor:
         rs = s.removal
         present = set(self.ids)
         undetectable: set[str] = set()
+        slivers: set[str] = set()  # big enough to judge, too thin to hold others back
         detector = RemovalDetector(rs)
         last = n_frames - 1
         img = frame(last)
@@ -345,6 +347,7 @@ class SequenceExtractor:
         colourless: set[str] = set()  # cannot be told from its surroundings by colour
         suspects: set[str] = set()
         touched: set[str] = set()  # judged parts with hand pixels on their footprint
+        beaten: dict[str, list[int]] = {}  # part -> [first frame, frames] its hypothesis won
         handled = 0.0  # the largest touched part's share of the object's footprint
         held_parts: set[str] = set()  # the large touched parts when the current hold began
         touched_share: dict[str, float] = {}
@@ -370,18 +373,33 @@ class SequenceExtractor:
             hand_stats[i] = mask_stats(hands)  # the labels' action mask and hand circle
             hand_px[i] = hand_stats[i][0]
             full = self._model_of(frozenset(present))
-            free = self.graph.removable(present - undetectable - colourless) & present
+            # what holds parts back: the parts that can be judged (a small or hidden part
+            # would be seen leaving only through the graph); free: what could leave now,
+            # among those and the slivers, which are judged but hold nothing back
+            holding_back = present - undetectable - colourless
+            free = {p for p in holding_back | (slivers & present)
+                    if is_free(p, holding_back, self.blockers)}
             hyps = [full]
             if s.hypotheses and len(present) > 1:
                 # every frame: the parts that look gone and those a hand is on (a part only
                 # leaves in a hand; lifting a large one drags the full model's contour along)
-                cands = sorted((suspects | touched) & free)
+                cands = sorted((suspects | touched | set(beaten)) & free)
                 if done % max(s.hypothesis_every, 1) == 0:
                     cands = sorted(free)
                 hyps += [self._model_of(frozenset(present - {p})) for p in cands]
+            else:
+                cands = []
             prev = pose
             results = self.tracker.track_step(img, hyps, pose, exclusion=hands)
             best = max(range(len(results)), key=lambda j: results[j].confidence)
+            # A model without part p that explains the outline clearly better than the whole
+            # assembly, frame after frame, says p has gone (a wheel hub whose colours say
+            # little): the second kind of evidence, counted like Eq. 1's
+            for j, p in enumerate(cands, start=1):
+                if results[j].confidence >= results[0].confidence + s.hypothesis_evidence:
+                    beaten.setdefault(p, [i, 0])[1] += 1
+                else:
+                    beaten.pop(p, None)
             if self.trace is not None:
                 self.trace(i, {"~hyps": " ".join(
                     f"{'full' if j == 0 else cands[j - 1]}={r.confidence:.2f}"
@@ -462,16 +480,26 @@ class SequenceExtractor:
                 if st is None:
                     why[pid] = "unseen"
                     undetectable.add(pid)
+                    slivers.discard(pid)
                     continue
-                n_px, big, share, p_o = st
+                n_px, big, solid, share, p_o = st
                 why[pid] = f"{p_o:+.2f} px{n_px} hand{share:.2f}" if tracing else ""
                 if big:
                     seen_big.add(pid)
-                    undetectable.discard(pid)
+                    # a sliver (a taillight, an axle seen end-on) is judged, but does not hold
+                    # a large part back: in the frames it is judged at all, it flickers in
+                    # and out of its 25x25 box
+                    if solid:
+                        undetectable.discard(pid)
+                        slivers.discard(pid)
+                    else:
+                        undetectable.add(pid)
+                        slivers.add(pid)
                     if share > 0.0:
                         touched_now.add(pid)
                 else:
                     undetectable.add(pid)
+                    slivers.discard(pid)
                     why[pid] += " small"
                     continue
                 if share > rs.max_hand_share or not big:
@@ -512,10 +540,15 @@ class SequenceExtractor:
                 for p, o in observations.items():
                     why[p] += " BELOW" if o.verdict is Verdict.BELOW else " judged"
                 self.trace(i, why)
-            for pid, at in detector.update(i, observations):
+            gone_by_outline = [(p, first) for p, (first, n) in beaten.items()
+                               if n >= rs.frames_below and p in present]
+            for p, _ in gone_by_outline:
+                beaten.pop(p, None)
+            for pid, at in detector.update(i, observations) + gone_by_outline:
                 if pid not in present:
                     continue
-                at = _onset(history.get(pid, []), at, float(np.median(reference[pid])))
+                if reference[pid]:
+                    at = _onset(history.get(pid, []), at, float(np.median(reference[pid])))
                 hidden = undetectable | colourless
                 inferred = infer_hidden_removals(
                     pid, present, self.blockers, overlap,
@@ -576,6 +609,28 @@ class SequenceExtractor:
         never_judged = set(self.ids) - seen_big
         return RecoveredSequence(seq, poses, confs, removal_frames, never_judged | colourless,
                                  registrations, hand_px, self.register_s, hand_stats)
+
+
+def _grounded_blockers(graph: AssemblyGraph, ids: list[str], vertices: list[np.ndarray],
+                       up: tuple[float, float, float] = (0.0, 1.0, 0.0)
+                       ) -> dict[str, list[frozenset[str]]]:
+    """Per part, the blocker sets of its candidate directions, without the directions that
+    go down into the table for the parts that stand on it (the graph has no table: to it a
+    chassis is always free downwards, so nothing on top of it would ever have to leave
+    first). +Y is up, as in the planner."""
+    u = np.asarray(up, np.float64)
+    heights = [v @ u for v in vertices]
+    lo = min(float(h.min()) for h in heights)
+    span = max(float(h.max()) for h in heights) - lo
+    out: dict[str, list[frozenset[str]]] = {}
+    for i, pid in enumerate(ids):
+        d = graph.dirs[i]
+        sets = [frozenset(graph.names(b)) for b in d.blockers]
+        if float(heights[i].min()) <= lo + 0.02 * span:
+            keep = [blk for v, blk in zip(d.vectors, sets, strict=True) if float(v @ u) > -0.7]
+            sets = keep or sets
+        out[pid] = sets
+    return out
 
 
 def _hands_near(hands: np.ndarray, footprint: np.ndarray, band_px: int = 24) -> float:

@@ -12,10 +12,12 @@ removed when P(O_k) stays below ``t_removed`` for ``frames_below`` consecutive i
 frames. The part's colour histogram may be updated only from frames where P(O_k) exceeds
 ``t_track``: learning colours while the part is half gone would teach the model the background.
 
-Parts whose footprint is under ``min_footprint_px`` x ``min_footprint_px`` (bounding box), or
-fills less than ``min_footprint_fill`` of such a square (a thin sliver inside a large box: a
-few dozen pixels cannot carry the evidence a 25x25 patch does), are undetectable: nothing is
-decided for them here; the graph-based inference (inference.py) does.
+Parts whose footprint is under ``min_footprint_px`` x ``min_footprint_px`` (bounding box) are
+undetectable: nothing is decided for them here; the graph-based inference (inference.py) does.
+A footprint inside such a box that fills less than ``min_footprint_fill`` of the square is a
+sliver (an axle seen side-on, a taillight): it is judged, but the backward pass does not let
+it hold other parts back (in and out of its box from frame to frame, it would block a large
+part's removal in every other frame); ``footprint_is_solid`` tells.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ class RemovalSettings:
     t_track: float = 0.70
     max_hand_share: float = 0.5
     min_footprint_px: int = 25
-    min_footprint_fill: float = 0.5  # of min_footprint_px ** 2 pixels, at least
+    min_footprint_fill: float = 0.5  # of min_footprint_px ** 2 pixels: under it, a sliver
     frames_below: int = 5  # consecutive informative frames below t_removed
 
 
@@ -52,11 +54,14 @@ class PartObservation:
     hand_share: float  # share of the footprint covered by hands and tools
 
 
-def footprint_is_detectable(footprint: np.ndarray, min_px: int, min_fill: float = 0.0) -> bool:
-    """True when the footprint's bounding box is at least ``min_px`` in both directions and
-    it has at least ``min_fill * min_px ** 2`` pixels."""
-    if np.count_nonzero(footprint) < min_fill * min_px * min_px:
-        return False
+def footprint_is_solid(footprint: np.ndarray, min_px: int, min_fill: float) -> bool:
+    """Detectable and not a sliver: at least ``min_fill * min_px ** 2`` pixels."""
+    return bool(np.count_nonzero(footprint) >= min_fill * min_px * min_px) and \
+        footprint_is_detectable(footprint, min_px)
+
+
+def footprint_is_detectable(footprint: np.ndarray, min_px: int) -> bool:
+    """True when the footprint's bounding box is at least ``min_px`` in both directions."""
     ys = np.flatnonzero(footprint.any(axis=1))
     if ys.size == 0:
         return False
@@ -74,8 +79,7 @@ def observe_part(pf_minus_pb: np.ndarray, footprint: np.ndarray, hands: np.ndarr
     n = int(np.count_nonzero(footprint))
     if n == 0:
         return PartObservation(Verdict.OFFSCREEN, None, 0, 0.0)
-    if not footprint_is_detectable(footprint, settings.min_footprint_px,
-                                   settings.min_footprint_fill):
+    if not footprint_is_detectable(footprint, settings.min_footprint_px):
         return PartObservation(Verdict.UNDETECTABLE, None, n, 0.0)
     if hands is None:
         visible = footprint

@@ -10,6 +10,7 @@ from extractor.vision.removal import (
     RemovalDetector,
     RemovalSettings,
     Verdict,
+    footprint_is_solid,
     may_update_histogram,
     observe_part,
 )
@@ -160,12 +161,13 @@ def test_inferred_time_order_still_respects_blocking() -> None:
     assert steps == [["knob"], ["cover"], ["screw1"], ["screw2"]]
 
 
-def test_thin_footprints_are_undetectable_by_their_fill() -> None:
+def test_thin_footprints_are_judged_but_not_solid() -> None:
     diff = np.zeros((H, W))
     s = RemovalSettings(min_footprint_fill=0.5)
     # a 2 px wide frame around a 30x30 box: 30x30 bounds but only 224 pixels (< 0.5 * 625)
     ring = _rect(10, 40, 10, 40) & ~_rect(12, 38, 12, 38)
-    assert observe_part(diff, ring, None, s).verdict is Verdict.UNDETECTABLE
-    assert observe_part(diff, ring, None, RemovalSettings(min_footprint_fill=0.0)
-                        ).verdict is Verdict.BELOW
-    assert observe_part(diff, _rect(10, 40, 10, 40), None, s).verdict is Verdict.BELOW
+    assert observe_part(diff, ring, None, s).verdict is Verdict.BELOW  # judged all the same
+    assert not footprint_is_solid(ring, s.min_footprint_px, s.min_footprint_fill)
+    assert footprint_is_solid(ring, s.min_footprint_px, 0.3)
+    assert footprint_is_solid(_rect(10, 40, 10, 40), s.min_footprint_px, s.min_footprint_fill)
+    assert not footprint_is_solid(_rect(10, 20, 10, 60), s.min_footprint_px, 0.0)  # 10 px high

@@ -34,9 +34,22 @@ def test_isolated_udp_tracker_has_the_same_api(wait_for):
         assert wait_for(lambda: t.stats.get("calibrations") == 1, 10.0)
         t.set_pairing(Pairing(address="127.0.0.9"))
         before = t.stats["rejected_by_reason"].get("unpaired_sender", 0)
-        tx.sendto(encode("ngimu", motion(1.0), 99, 9.0), ("127.0.0.1", t.port))
+        # the pairing reaches the child through its command pipe, the datagrams through the
+        # socket: which arrives first is not defined, so keep sending until one is refused
+        sent = [0]
+
+        def refused() -> bool:
+            if sent[0] % 10 == 0:  # one datagram per 50 ms
+                tx.sendto(encode("ngimu", motion(1.0), 99, 9.0), ("127.0.0.1", t.port))
+            sent[0] += 1
+            return t.stats["rejected_by_reason"].get("unpaired_sender", 0) > before
+
+        assert wait_for(refused, 10.0)
+        received = t.stats["received"]
+        tx.sendto(encode("ngimu", motion(1.0), 100, 9.1), ("127.0.0.1", t.port))
         assert wait_for(lambda: t.stats["rejected_by_reason"].get("unpaired_sender", 0)
-                        == before + 1, 10.0)
+                        > before + 1, 10.0)
+        assert t.stats["received"] == received  # nothing from the unpaired sender got in
     assert t.state is TrackerState.NONE
 
 

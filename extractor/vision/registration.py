@@ -155,6 +155,9 @@ def grabcut_mask(frame_bgr: np.ndarray, rect: tuple[int, int, int, int] | None =
         ex = cv2.resize(exclusion.astype(np.uint8), (sw, sh), interpolation=cv2.INTER_NEAREST)
         gc[ex > 0] = cv2.GC_BGD
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+    # GrabCut seeds its colour models' k-means from OpenCV's global random state: a fixed
+    # seed makes the same frame give the same mask, so an extraction can be repeated
+    cv2.setRNGSeed(0)
     cv2.grabCut(small, gc, None, bgd, fgd, iterations,  # type: ignore[call-overload]
                 cv2.GC_INIT_WITH_MASK)
     m = ((gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)).astype(np.uint8)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -71,6 +72,8 @@ def test_registration_recovers_a_known_pose(model, registrar, seed: int) -> None
 
     seg = grabcut_mask(img)  # automatic rectangle
     assert mask_iou(seg, gt_mask) >= 0.9
+    cv2.randu(np.zeros((8, 8), np.uint8), 0, 255)  # move OpenCV's global random state on
+    assert np.array_equal(grabcut_mask(img), seg)  # the same frame, the same mask
 
     reg = registrar.register(img, model)
     assert mask_iou(render_mask(model, reg.pose, K_640), gt_mask) >= 0.9

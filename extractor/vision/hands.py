@@ -251,6 +251,8 @@ def _link_homographies(greys: list[np.ndarray], n_features: int,
     the first's outliers (a wall behind it, whose parallax would otherwise look like
     motion; the first again when there is none); None where no reliable fit exists (a cut).
     """
+    # RANSAC draws on OpenCV's global random state: a fixed seed makes a fit repeatable
+    cv2.setRNGSeed(0)
     orb = cv2.ORB.create(n_features, fastThreshold=10)
     feats = [orb.detectAndCompute(g, None) for g in greys]
     bf = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)

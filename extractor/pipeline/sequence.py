@@ -505,6 +505,11 @@ class SequenceExtractor:
                 if share > rs.max_hand_share or not big:
                     why[pid] += " hidden" if big else " small"
                     continue
+                if not solid and conf < rs.t_track:
+                    # a sliver is a few pixels wide: a pose that is not sure of itself misses
+                    # it by its whole width, which reads like the part has gone
+                    why[pid] += " sliver"
+                    continue
                 if not self.colours.learned[self.index[pid]]:
                     # hidden until now (under a shell that just left): nothing to compare
                     # with until a confident frame has taught its colours

@@ -471,6 +471,8 @@ class SequenceExtractor:
                         cover = float(hands[y0:y1, x0:x1].mean())
                         overlap[pid] += cover
                         overlap_t[pid] += cover * done
+                        if self.trace is not None and cover > 0:
+                            self.trace(i, {"~cover": f"{pid}={cover:.2f}"})
             observations: dict[str, PartObservation] = {}
             why: dict[str, str] = {}  # for self.trace: why each part was or was not judged
             tracing = self.trace is not None

@@ -77,6 +77,9 @@ def test_removal_frames_and_poses_close_to_truth(synthetic, extraction) -> None:
     errors = [abs(seq.removal_frames[p] - truth.removal_frame[p]) for p in seen]
     assert len(errors) >= 2
     assert max(errors) <= 8, errors  # frames at 15 fps
+    # the base, the last part, is seen leaving too: while the hand carries it the camera
+    # pose is held, instead of following the base off the table as if the camera moved
+    assert "base" in seen
     model = load_model(model_path)
     rigid = rigid_model_from_parts(model.parts, "assembly")
     diag = float(np.linalg.norm(np.ptp(rigid.bounds, axis=0)))

@@ -42,3 +42,24 @@ def test_kendall_tau_counts_swaps() -> None:
 def test_parts_never_seen_leaving_come_first_one_step_per_group() -> None:
     steps = _assemble_steps([("cube", 93, [])], [["base"], ["axle_a", "axle_b"]], 258)
     assert [s.parts for s in steps] == [("base",), ("axle_a", "axle_b"), ("cube",)]
+
+
+def test_parts_on_the_table_cannot_leave_downwards(gl, tmp_path) -> None:
+    from extractor.geometry.graph import build_graph
+    from extractor.geometry.model import load_model
+    from extractor.pipeline.sequence import _grounded_blockers
+    from tests.pipeline.synth_small import make_small_model
+
+    model = load_model(make_small_model(tmp_path / "small.glb"))
+    graph = build_graph(model, ctx=gl)
+    ids = list(model.ids)
+    plain = {pid: [frozenset(graph.names(b)) for b in graph.dirs[i].blockers]
+             for i, pid in enumerate(ids)}
+    grounded = _grounded_blockers(graph, ids, [p.mesh.vertices for p in model.parts])
+    base = ids.index("base")
+    vectors = graph.dirs[base].vectors
+    down = [k for k, v in enumerate(vectors) if v[1] < -0.7]
+    assert down and any(not plain["base"][k] for k in down)  # the graph lets it drop away
+    kept = [plain["base"][k] for k, v in enumerate(vectors) if v[1] >= -0.7]
+    assert grounded["base"] == kept  # on a table it cannot; the other directions stay
+    assert grounded["cube"] == plain["cube"]  # parts above the table keep every direction

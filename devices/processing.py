@@ -219,10 +219,10 @@ class Processor:
     def process(self, s: DeviceSample) -> Orientation | str:
         """The processed orientation, or the reason the sample was rejected.
 
-        Runs once per sample at up to 1 kHz, so ``check``, ``quat.normalize``, ``quat.mul``,
-        ``quat.canonical`` and the One Euro step are written out on scalars here (same
-        operations, same order, same floats; ``check`` and ``OneEuroRotation`` stay the
-        readable statements, and a test compares this with them bit for bit)."""
+        Runs once per sample at up to 1 kHz, so ``check``, ``quat.normalize``, ``quat.mul``
+        and ``quat.canonical`` are written out on scalars here (same operations, same order,
+        same floats; ``check`` stays the readable statement, and a test compares this with
+        it bit for bit). The smoothing is ``OneEuroRotation`` itself."""
         q = s.quat_wxyz
         if q is None:
             return "no_orientation"
@@ -277,66 +277,10 @@ class Processor:
         z = mw * bz + mx * by - my * bx + mz * bw
         if w < 0:  # canonical
             w, x, y, z = -w, -x, -y, -z
-        # The One Euro step, OneEuroRotation.__call__ written out here on the filter's state
-        # (same operations, same order, same floats; one frame less per sample, at 1 kHz
-        # where each datagram starts cold). OneEuroRotation stays the readable statement.
-        f = self._filter
-        t_ns = s.t_ns
-        a = f._q
-        raw = f._raw
-        if not f._enabled:
-            out = (w, x, y, z)
-        elif a is None or raw is None:
-            out = f._q = f._raw = (w, x, y, z)
-            f._t_ns = t_ns
-        else:
-            dt = (t_ns - f._t_ns) * 1e-9
-            if dt < 1e-4:
-                dt = 1e-4
-            f._t_ns = t_ns
-            bw, bx, by, bz = w, x, y, z
-            aw, ax, ay, az = raw
-            rw = aw * bw + ax * bx + ay * by + az * bz
-            rx = aw * bx - ax * bw - ay * bz + az * by
-            ry = aw * by + ax * bz - ay * bw - az * bx
-            rz = aw * bz - ax * by + ay * bx - az * bw
-            speed = 2.0 * _atan2(_sqrt(rx * rx + ry * ry + rz * rz), abs(rw)) / dt
-            f._raw = (w, x, y, z)
-            sp = f._speed
-            sp = sp + 1.0 / (1.0 + f._tau_d / dt) * (speed - sp)
-            f._speed = sp
-            cutoff = f._min_cutoff + f._beta * abs(sp)
-            t = 1.0 / (1.0 + (1.0 / (_TWO_PI * cutoff)) / dt)
-            aw, ax, ay, az = a
-            d = aw * bw + ax * bx + ay * by + az * bz
-            if d < 0.0:
-                bw, bx, by, bz = -bw, -bx, -by, -bz
-                d = -d
-            if d > 0.9995:
-                ow = aw + t * (bw - aw)
-                ox = ax + t * (bx - ax)
-                oy = ay + t * (by - ay)
-                oz = az + t * (bz - az)
-                n = _sqrt(ow * ow + ox * ox + oy * oy + oz * oz)
-                if not n or not _isfinite(n):
-                    raise ValueError("cannot normalise a zero or non-finite quaternion")
-                ow, ox, oy, oz = ow / n, ox / n, oy / n, oz / n
-            else:
-                theta = _acos(d)
-                sn = _sin(theta)
-                wa = _sin((1.0 - t) * theta) / sn
-                wb = _sin(t * theta) / sn
-                ow = wa * aw + wb * bw
-                ox = wa * ax + wb * bx
-                oy = wa * ay + wb * by
-                oz = wa * az + wb * bz
-            n = _sqrt(ow * ow + ox * ox + oy * oy + oz * oz)
-            if not n or not _isfinite(n):
-                raise ValueError("cannot normalise a zero or non-finite quaternion")
-            out = f._q = (ow / n, ox / n, oy / n, oz / n)
+        out = self._filter((w, x, y, z), s.t_ns)
         if out[0] < 0:
             out = (-out[0], -out[1], -out[2], -out[3])
-        return Orientation(t_ns, out)
+        return Orientation(s.t_ns, out)
 
     def _sides(self, protocol: str) -> tuple[Quat, Quat]:
         return self._sides_of(self._cal, protocol)

@@ -171,10 +171,7 @@ def run_one(name: str, model_path: Path, video_dir: Path, out_dir: Path,
     model = load_model(model_path)
     rigid = rigid_model_from_parts(model.parts, "assembly")
     diag = float(np.linalg.norm(np.ptp(rigid.bounds, axis=0)))
-    start = min(truth.removal_frame.values())
-    kept = type(seq)(seq.steps, {f: p for f, p in seq.poses.items() if f >= start},
-                     seq.confidences, seq.removal_frames, seq.undetectable)
-    sc = score(kept, truth, rigid.centre, diag)
+    sc = score(seq, truth, rigid.centre, diag)
     tj = json.loads((video_dir / "truth.json").read_text())
     last = truth.n_frames - 1
     frames = np.load(video_dir / "truth_frames.npz")

@@ -91,9 +91,12 @@ def score(seq: RecoveredSequence, truth: Truth, centre: np.ndarray, diagonal: fl
     tau = kendall_tau(_positions(got), _positions(want))
     errs = [abs(seq.removal_frames[p] - f) for p, f in truth.removal_frame.items()
             if p in seq.removal_frames]
+    # poses only where the object stands in place: before the first part arrives nothing is
+    # there (the pass carries its last pose into those frames with confidence 0)
+    start = min(truth.removal_frame.values(), default=0)
     rot, tr = [], []
     for f, T in seq.poses.items():
-        if 0 <= f < len(truth.poses):
+        if start <= f < len(truth.poses):
             rot.append(rotation_error_deg(T, truth.poses[f]))
             tr.append(translation_error(T, truth.poses[f], centre) / diagonal)
     return Scores(exact, right / max(len(want), 1), tau,

@@ -83,11 +83,7 @@ def test_removal_frames_and_poses_close_to_truth(synthetic, extraction) -> None:
     model = load_model(model_path)
     rigid = rigid_model_from_parts(model.parts, "assembly")
     diag = float(np.linalg.norm(np.ptp(rigid.bounds, axis=0)))
-    # poses only where the object stands in place (before the base arrives nothing is there)
-    start = min(truth.removal_frame.values())
-    kept = type(seq)(seq.steps, {f: p for f, p in seq.poses.items() if f >= start},
-                     seq.confidences, seq.removal_frames, seq.undetectable)
-    sc = score(kept, truth, rigid.centre, diag)
+    sc = score(seq, truth, rigid.centre, diag)
     assert sc.median_rotation_error_deg < 3.0, sc
     assert sc.median_translation_error_share < 0.02, sc
 

@@ -22,6 +22,7 @@ import numpy as np
 
 from extractor.geometry.graph import AssemblyGraph, build_graph
 from extractor.geometry.model import AssemblyModel, load_model
+from extractor.geometry.names import MAX_PARTS_JSON_BYTES, parts_json_of, read_bounded
 from extractor.geometry.plan import SMALL_SHARE, Plan, plan_disassembly
 from extractor.output.clips import LabelClip, cut_label_clip
 from extractor.output.package import (
@@ -150,17 +151,16 @@ def _hands_at(hands: VideoHands, store: FrameStore, seq: RecoveredSequence,
 def _step_groups(model_path: Path, plan: Plan, ids: set[str]) -> list[tuple[str, ...]]:
     """Which parts form one tutorial step: the author's steps in a parts.json beside the
     model when it states them for every part, else the planner's steps."""
-    stated = model_path.parent / "parts.json" if model_path.is_file() else model_path / \
-        "parts.json"
     try:
-        if stated.is_file() and stated.stat().st_size < 4_000_000:
-            doc = json.loads(stated.read_text())
+        raw = read_bounded(parts_json_of(model_path))
+        if len(raw) <= MAX_PARTS_JSON_BYTES:
+            doc = json.loads(raw)
             groups = [tuple(str(p) for p in st.get("parts", [])) for st in doc.get("steps", [])
                       if isinstance(st, dict)]
             if {p for g in groups for p in g} == ids:
                 return groups
-    except (OSError, ValueError, AttributeError, TypeError):
-        pass  # an unreadable parts.json only loses the author's grouping
+    except (OSError, ValueError, AttributeError, TypeError, RecursionError):
+        pass  # no or an unreadable parts.json only loses the author's grouping
     return [st.parts for st in plan.steps]
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 from extractor.pipeline.evaluate import kendall_tau
 from extractor.pipeline.sequence import RecoveredStep, _assemble_steps, merge_by_plan
 
@@ -63,3 +65,24 @@ def test_parts_on_the_table_cannot_leave_downwards(gl, tmp_path) -> None:
     kept = [plain["base"][k] for k, v in enumerate(vectors) if v[1] >= -0.7]
     assert grounded["base"] == kept  # on a table it cannot; the other directions stay
     assert grounded["cube"] == plain["cube"]  # parts above the table keep every direction
+
+
+def test_step_groups_come_from_the_authors_parts_json_or_the_plan(tmp_path) -> None:
+    from types import SimpleNamespace
+
+    from extractor.pipeline.run import _step_groups
+
+    model = tmp_path / "m.glb"
+    model.write_bytes(b"")
+    plan = SimpleNamespace(steps=[SimpleNamespace(parts=("a",)), SimpleNamespace(parts=("b",)),
+                                  SimpleNamespace(parts=("c",))])
+    ids = {"a", "b", "c"}
+    assert _step_groups(model, plan, ids) == [("a",), ("b",), ("c",)]  # no parts.json
+    stated = tmp_path / "parts.json"
+    stated.write_text(json.dumps({"steps": [{"parts": ["a"]}, {"parts": ["b", "c"]}]}))
+    assert _step_groups(model, plan, ids) == [("a",), ("b", "c")]
+    stated.write_text(json.dumps({"steps": [{"parts": ["a", "b"]}]}))  # c missing: the plan
+    assert _step_groups(model, plan, ids) == [("a",), ("b",), ("c",)]
+    for bad in (b"{not json", b"[1, 2]", b"[" * 100_000, b" " * (5 * 1024 * 1024)):
+        stated.write_bytes(bad)
+        assert _step_groups(model, plan, ids) == [("a",), ("b",), ("c",)]

@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from extractor.synth.script import DIFFICULTIES
+from extractor.synth.script import CAMERAS, DIFFICULTIES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,6 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the assembly order stated in parts.json beside the model "
                              "(stated), or the planner with the stated order as fallback "
                              "(auto, the default)")
+    parser.add_argument("--camera", choices=CAMERAS, default="drift",
+                        help="drift: one framing with a hand-held camera's slow drift; "
+                             "follow: the camera turns between steps to show each part's seat, "
+                             "as an author filming a tutorial would (default drift)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -41,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
     from extractor.synth.model import SynthInputError
 
     settings = SynthSettings(seed=args.seed, difficulty=args.difficulty, width=args.width,
-                             height=args.height, fps=args.fps, plan=args.plan)
+                             height=args.height, fps=args.fps, plan=args.plan,
+                             camera=args.camera)
     try:
         result = generate(args.model, args.out, settings, progress=stderr_progress("synth"))
     except SynthInputError as exc:

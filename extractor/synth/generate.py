@@ -52,7 +52,7 @@ from extractor.synth import textures
 from extractor.synth.hand import HandModel, ToolModel, hand_frame, tool_frame
 from extractor.synth.model import SynthInputError, SynthPart, load_parts, removal_plan
 from extractor.synth.post import CameraEffects, PostPass
-from extractor.synth.script import DIFFICULTIES, UP, Script, StepTiming, build_script, smooth01
+from extractor.synth.script import CAMERAS, DIFFICULTIES, UP, Script, StepTiming, build_script, smooth01
 
 TRUTH_FORMAT = "stepmirror.synth.truth/1"
 
@@ -66,6 +66,7 @@ class SynthSettings:
     fps: float = 30.0
     fov_x_deg: float = 62.0
     plan: str = "auto"  # where the removal order comes from, see model.removal_plan
+    camera: str = "drift"  # "drift" around one framing, or "follow" each step (script.py)
 
 
 @dataclass
@@ -189,6 +190,8 @@ def _check_settings(settings: SynthSettings) -> None:
         raise SynthInputError("width and height must be between 32 and 4096 pixels")
     if not 1.0 <= settings.fps <= 240.0:
         raise SynthInputError("fps must be between 1 and 240")
+    if settings.camera not in CAMERAS:
+        raise SynthInputError(f"unknown camera {settings.camera!r} (one of {', '.join(CAMERAS)})")
 
 
 class SynthVideo:
@@ -202,7 +205,8 @@ class SynthVideo:
         self.plan, self.plan_source = removal_plan(model_path, self.parts, settings.plan, ctx)
         rng = np.random.default_rng(settings.seed)
         self.difficulty = DIFFICULTIES[settings.difficulty]
-        self.script = build_script(self.parts, self.plan, self.difficulty, rng, settings.fps)
+        self.script = build_script(self.parts, self.plan, self.difficulty, rng, settings.fps,
+                                   settings.camera)
         fx = 0.5 * settings.width / np.tan(np.radians(settings.fov_x_deg) / 2)
         self.k = CameraIntrinsics(float(fx), float(fx), (settings.width - 1) / 2.0,
                                   (settings.height - 1) / 2.0, settings.width, settings.height)

@@ -67,6 +67,9 @@ class Script:
     light_events: list[tuple[int, float, tuple[float, float, float]]]  # (frame, depth, tint)
     difficulty: Difficulty
     rng_phases: np.ndarray
+    # the author's camera moves ("follow"): (simulation frame, azimuth_rad, elevation_rad)
+    # keys eased between; empty for a camera that only drifts around the first shot
+    camera_keys: list[tuple[int, float, float]] = field(default_factory=list)
 
     # -- camera ------------------------------------------------------------------------
     def shot_at(self, j: int) -> CameraShot:
@@ -83,9 +86,13 @@ class Script:
         d = self.difficulty
         shot = self.shot_at(j)
         drift = np.radians(d.drift_deg)
-        az = shot.azimuth_rad + drift * (np.sin(2 * np.pi * t / 17.0 + ph[0])
+        az0, el0 = self._framing(j)
+        # a cut moves the camera by its shot's offset from the first shot
+        az0 += shot.azimuth_rad - self.shots[0][1].azimuth_rad
+        el0 += shot.elevation_rad - self.shots[0][1].elevation_rad
+        az = az0 + drift * (np.sin(2 * np.pi * t / 17.0 + ph[0])
                                          + 0.5 * np.sin(2 * np.pi * t / 6.3 + ph[1]))
-        el = shot.elevation_rad + 0.4 * drift * np.sin(2 * np.pi * t / 11.0 + ph[2])
+        el = el0 + 0.4 * drift * np.sin(2 * np.pi * t / 11.0 + ph[2])
         dist = shot.distance_m * (1.0 + 0.05 * np.sin(2 * np.pi * t / 9.0 + ph[3]))
         eye = self.center_w + dist * np.array([np.cos(el) * np.cos(az), np.sin(el),
                                                np.cos(el) * np.sin(az)])
@@ -98,6 +105,20 @@ class Script:
                               for k, f in enumerate((1.3, 2.9, 4.7))) for i in range(3)])
             T = _rot(amp * w / 2.0) @ T
         return T
+
+    def _framing(self, j: int) -> tuple[float, float]:
+        """The camera's azimuth and elevation before drift and shake at frame j."""
+        keys = self.camera_keys
+        if not keys:
+            first = self.shots[0][1]
+            return first.azimuth_rad, first.elevation_rad
+        if j <= keys[0][0]:
+            return keys[0][1], keys[0][2]
+        for (j0, a0, e0), (j1, a1, e1) in zip(keys, keys[1:]):
+            if j < j1:
+                s = smooth01((j - j0) / max(j1 - j0, 1))
+                return a0 + s * (a1 - a0), e0 + s * (e1 - e0)
+        return keys[-1][1], keys[-1][2]
 
     # -- light -------------------------------------------------------------------------
     def light(self, j: int) -> tuple[np.ndarray, float, np.ndarray]:
@@ -154,8 +175,40 @@ def grasp_point(part: SynthPart, direction: np.ndarray, bbox_min: np.ndarray,
     return c + direction * lead * 0.9
 
 
+CAMERAS = ("drift", "follow")
+TURN_DEG_PER_FRAME = 1.5  # the follow camera's mean speed while it turns to the next step
+
+
+def _step_view(part: SynthPart, center: np.ndarray, radius: float, az_now: float,
+               el_base: float) -> tuple[float, float]:
+    """Where an author would hold the camera to show this part's seat: where it is unless
+    the part is on the far side, else a three-quarter view from the part's side (the nearer
+    of the two); from above for a part in the middle (a steering wheel in the cabin). Small
+    parts (screws) are not worth a turn."""
+    v = part.vertices
+    c = 0.5 * (v.min(axis=0) + v.max(axis=0))
+    off = c - center
+    if part.small:
+        return az_now, el_base
+    if float(np.hypot(off[0], off[2])) < 0.2 * radius:
+        return az_now, max(el_base, np.radians(52.0))
+    side = float(np.arctan2(off[2], off[0]))
+    if abs(_wrap(side - az_now)) <= np.radians(90.0):
+        return az_now, el_base
+    options = [side + np.radians(45.0), side - np.radians(45.0)]
+    az = min(options, key=lambda a: abs(_wrap(a - az_now)))
+    return az_now + _wrap(az - az_now), el_base
+
+
+def _wrap(a: float) -> float:
+    return float((a + np.pi) % (2 * np.pi) - np.pi)
+
+
 def build_script(parts: list[SynthPart], plan: list[Removal], difficulty: Difficulty,
-                 rng: np.random.Generator, fps: float) -> Script:
+                 rng: np.random.Generator, fps: float, camera: str = "drift") -> Script:
+    """``camera``: "drift" holds one framing (a camera on a tripod or in a steady hand);
+    "follow" turns, between steps, to where the next part is seen best, as an author filming
+    a tutorial does, waiting for the turn before the hand reaches in."""
     all_v = np.vstack([p.vertices for p in parts])
     lo, hi = all_v.min(axis=0), all_v.max(axis=0)
     center = 0.5 * (lo + hi)
@@ -163,13 +216,32 @@ def build_script(parts: list[SynthPart], plan: list[Removal], difficulty: Diffic
     by_id = {p.id: p for p in parts}
     j = int(0.8 * fps)  # the finished object alone at the end of the video
     steps: list[StepTiming] = []
-    for r in plan:
+    views: list[tuple[float, float]] = []
+    keys: list[tuple[int, float, float]] = []  # (frame, azimuth, elevation) of the turns
+    if camera == "follow":
+        # drawn from a child generator: the main stream (and so every "drift" video) stays
+        # as it was
+        az_now = float(np.random.default_rng(rng.integers(1 << 31)).uniform(0, 2 * np.pi))
+        el_base = np.radians(36.0)
+        for r in plan:
+            views.append(_step_view(by_id[r.part_id], center, radius, az_now, el_base))
+            az_now = views[-1][0]
+    for n_step, r in enumerate(plan):
         part = by_id[r.part_id]
         speed = (1.0 if part.small else 0.8) * rng.uniform(0.85, 1.15)
         reach = round((0.35 if part.small else 0.5) * fps / speed)
         grip = round((0.15 if part.small else 0.22) * fps / speed)
         pull = round(np.clip(r.distance_m / 0.35, 0.25, 0.7) * fps / speed)
         carry = round((0.35 if part.small else 0.45) * fps / speed)
+        if views and n_step > 0:
+            # the camera turns with no hand in view, then the hand reaches in
+            turn = np.degrees(max(abs(views[n_step][0] - views[n_step - 1][0]),
+                                  abs(views[n_step][1] - views[n_step - 1][1])))
+            if turn > 0.0:
+                turn_frames = int(np.ceil(turn / TURN_DEG_PER_FRAME))
+                keys.append((j, *views[n_step - 1]))
+                j += turn_frames
+                keys.append((j, *views[n_step]))
         st = StepTiming(r, j, j + reach, j + reach + grip, j + reach + grip + pull,
                         j + reach + grip + pull + carry)
         st.grasp_w = grasp_point(part, np.asarray(r.direction), lo, hi)
@@ -177,6 +249,9 @@ def build_script(parts: list[SynthPart], plan: list[Removal], difficulty: Diffic
         j = st.end
     n_frames = j + int(0.5 * fps)  # the empty table at the start of the video
     az0 = rng.uniform(0, 2 * np.pi)
+    if views:
+        keys.insert(0, (0, *views[0]))
+        az0 = views[0][0]
     el0 = np.radians(rng.uniform(28.0, 42.0))
     dist0 = radius / np.tan(np.radians(30.0)) / rng.uniform(0.62, 0.75)
     shots = [(0, CameraShot(az0, el0, dist0))]
@@ -193,7 +268,7 @@ def build_script(parts: list[SynthPart], plan: list[Removal], difficulty: Diffic
                        (warm, 1.0, 1.0 / warm)))
     return Script(n_frames, fps, steps, shots, center, radius, float(lo[1]),
                   float(rng.uniform(0, 2 * np.pi)), events, difficulty,
-                  rng.uniform(0, 2 * np.pi, size=16))
+                  rng.uniform(0, 2 * np.pi, size=16), keys)
 
 
 def smooth01(x: float) -> float:

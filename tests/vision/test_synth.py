@@ -156,3 +156,42 @@ def test_small_parts_are_handled_with_a_screwdriver(gl_context) -> None:  # type
             assert not video.render(video.n_frames - 1 - st.grip0).tool.any()
     finally:
         video.release()
+
+
+def test_the_follow_camera_shows_parts_the_drifting_camera_hides(gl_context) -> None:  # type: ignore[no-untyped-def]
+    """An author turns the camera to each part's seat before the hand reaches in: with
+    camera="follow" every part that is not a fastener is in view, including those the one
+    framing of camera="drift" leaves behind the body (the car's front bumper and grille),
+    and the camera turns only while no hand is in view."""
+    from extractor.synth.generate import SynthVideo
+
+    car = Path(__file__).resolve().parents[2] / "assets" / "toy_car" / "toy_car.glb"
+    if not car.exists():
+        pytest.skip("assets/toy_car/toy_car.glb not built")
+    seen: dict[str, dict[str, int]] = {}
+    for camera in ("drift", "follow"):
+        video = SynthVideo(gl_context, car, SynthSettings(seed=1, difficulty="easy", width=W,
+                                                          height=H, plan="stated",
+                                                          camera=camera))
+        try:
+            script = video.script
+            assert bool(script.camera_keys) == (camera == "follow")
+            ids = [p.id for p in video.parts]
+            seen[camera] = {}
+            for st in script.steps:
+                i = ids.index(st.removal.part_id)
+                if video.parts[i].small:
+                    continue
+                # the last frame before the hand reaches in (video frames run backwards)
+                fr = video.render(video.n_frames - 1 - st.reach0)
+                assert not fr.hand.any()
+                seen[camera][st.removal.part_id] = int(fr.part_pixels[i])
+            turning = [j for j in range(1, script.n_frames)
+                       if script._framing(j) != script._framing(j - 1)]
+            for j in turning:  # no step's hand is out while the framing changes
+                assert not any(st.reach0 < j < st.end for st in script.steps), j
+        finally:
+            video.release()
+    hidden = {p for p, n in seen["drift"].items() if n < 40}
+    assert hidden, seen["drift"]  # else this car does not test the follow camera
+    assert min(seen["follow"].values()) >= 60, seen["follow"]

@@ -52,7 +52,15 @@ from extractor.synth import textures
 from extractor.synth.hand import HandModel, ToolModel, hand_frame, tool_frame
 from extractor.synth.model import SynthInputError, SynthPart, load_parts, removal_plan
 from extractor.synth.post import CameraEffects, PostPass
-from extractor.synth.script import CAMERAS, DIFFICULTIES, UP, Script, StepTiming, build_script, smooth01
+from extractor.synth.script import (
+    CAMERAS,
+    DIFFICULTIES,
+    UP,
+    Script,
+    StepTiming,
+    build_script,
+    smooth01,
+)
 
 TRUTH_FORMAT = "stepmirror.synth.truth/1"
 

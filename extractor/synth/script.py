@@ -7,6 +7,7 @@ written video plays them in reverse (see ``extractor.synth.generate``).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -114,7 +115,7 @@ class Script:
             return first.azimuth_rad, first.elevation_rad
         if j <= keys[0][0]:
             return keys[0][1], keys[0][2]
-        for (j0, a0, e0), (j1, a1, e1) in zip(keys, keys[1:]):
+        for (j0, a0, e0), (j1, a1, e1) in itertools.pairwise(keys):
             if j < j1:
                 s = smooth01((j - j0) / max(j1 - j0, 1))
                 return a0 + s * (a1 - a0), e0 + s * (e1 - e0)

@@ -42,3 +42,136 @@ def test_gl_masks_match_software_masks(gl) -> None:  # type: ignore[no-untyped-d
                     assert np.abs(np.argwhere(gpu).mean(0) - np.argwhere(cpu).mean(0)).max() < 0.5
     finally:
         r.release()
+
+
+# -- the indexed renderers draw exactly what the triangle-soup renderers drew -----------------
+
+_SOUP_VERT = """
+#version 330
+uniform mat4 u_mvp;
+uniform sampler2D u_visible;
+in vec3 in_pos;
+in float in_part;
+void main() {
+    float v = texelFetch(u_visible, ivec2(int(in_part + 0.5), 0), 0).r;
+    gl_Position = v > 0.5 ? u_mvp * vec4(in_pos, 1.0) : vec4(0.0, 0.0, 2.0, 1.0);
+}
+"""
+_SOUP_FRAG = """
+#version 330
+out float f_mask;
+void main() { f_mask = 1.0; }
+"""
+
+
+def _soup_mask(gl, full: RigidModel, sub: RigidModel, T: np.ndarray,  # type: ignore[no-untyped-def]
+               k: Intrinsics) -> np.ndarray:
+    """The mask renderer as it was: every part's triangle soup drawn, hidden parts sent
+    outside the clip volume by the vertex shader, depth-tested."""
+    import moderngl
+
+    from extractor.render.projection import opengl_projection
+
+    soup = np.vstack([np.hstack([p.vertices[p.faces].reshape(-1, 3),
+                                 np.full((3 * len(p.faces), 1), float(i))])
+                      for i, p in enumerate(full.parts)]).astype(np.float32)
+    prog = gl.program(vertex_shader=_SOUP_VERT, fragment_shader=_SOUP_FRAG)
+    vbo = gl.buffer(soup.tobytes())
+    vao = gl.vertex_array(prog, [(vbo, "3f 1f", "in_pos", "in_part")])
+    shown = {p.name for p in sub.parts}
+    vis = np.array([255 if p.name in shown else 0 for p in full.parts], np.uint8)
+    tex = gl.texture((len(full.parts), 1), 1, vis.tobytes(), dtype="f1")
+    tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+    color = gl.renderbuffer((k.width, k.height), 1, dtype="f1")
+    depth = gl.depth_renderbuffer((k.width, k.height))
+    fbo = gl.framebuffer([color], depth)
+    try:
+        proj = opengl_projection(k, 1e-3 * max(sub.diameter, 1e-6), 1e3 * sub.diameter + 10)
+        prog["u_mvp"].write((proj @ T).T.astype("f4").tobytes())  # type: ignore[union-attr]
+        fbo.use()
+        fbo.clear(0.0, depth=1.0)
+        gl.enable(moderngl.DEPTH_TEST)
+        gl.disable(moderngl.CULL_FACE)
+        tex.use(0)
+        vao.render(moderngl.TRIANGLES)
+        raw = fbo.read(components=1, dtype="f1")
+        return (np.frombuffer(raw, np.uint8).reshape(k.height, k.width) > 127).astype(np.uint8)
+    finally:
+        gl.detect_framebuffer(0).use()
+        for o in (fbo, depth, color, tex, vao, vbo, prog):
+            o.release()
+
+
+def _parts_model() -> RigidModel:
+    """Overlapping parts of many triangles: spheres through a box, a cylinder across."""
+    meshes = [trimesh.creation.box(extents=(0.1, 0.04, 0.06)),
+              trimesh.creation.icosphere(subdivisions=3, radius=0.03),
+              trimesh.creation.icosphere(subdivisions=2, radius=0.02),
+              trimesh.creation.cylinder(radius=0.008, height=0.14, sections=24)]
+    meshes[1].apply_translation((0.04, 0.01, 0.0))
+    meshes[2].apply_translation((-0.045, -0.015, 0.02))
+    meshes[3].apply_transform(trimesh.transformations.rotation_matrix(1.2, (0, 1, 0)))
+    return RigidModel(tuple(MeshPart(f"p{i}", np.asarray(m.vertices, np.float64),
+                                     np.asarray(m.faces, np.int64))
+                            for i, m in enumerate(meshes)))
+
+
+def _poses(rng: np.random.Generator, n: int) -> list[np.ndarray]:
+    out = []
+    for _ in range(n):
+        T = trimesh.transformations.euler_matrix(*rng.uniform(-np.pi, np.pi, 3))
+        # mostly in view, some half out of the frame, some crossing the near plane
+        T[:3, 3] = (rng.uniform(-0.12, 0.12), rng.uniform(-0.07, 0.07),
+                    rng.choice([rng.uniform(0.15, 0.5), rng.uniform(0.0, 0.06)], p=[0.85, 0.15]))
+        out.append(T)
+    return out
+
+
+def test_indexed_masks_equal_the_triangle_soup_masks(gl) -> None:  # type: ignore[no-untyped-def]
+    model = _parts_model()
+    names = [p.name for p in model.parts]
+    rng = np.random.default_rng(5)
+    r = GLMaskRenderer(gl, model, max_px=700)
+    drawn = 0
+    try:
+        for i, T in enumerate(_poses(rng, 24)):
+            k = (Intrinsics(500, 500, 319.5, 179.5, 640, 360) if i % 2 else
+                 Intrinsics(420, 420, 160.0 + i, 150.0, 321 + i, 301))
+            keep = rng.random(len(names)) < 0.6
+            keep[i % len(names)] = True
+            for sub in (model, model.subset([n for n, s in zip(names, keep, strict=True) if s])):
+                got = r(sub, T, k)
+                assert np.array_equal(got, _soup_mask(gl, model, sub, T, k)), (i, sub.name)
+                drawn += int(got.any())
+        assert drawn >= 30  # the poses show the model (not 48 empty frames)
+    finally:
+        r.release()
+
+
+def test_part_index_renderer_equals_part_renderer(gl) -> None:  # type: ignore[no-untyped-def]
+    from extractor.pipeline.gl_masks import PartIndexRenderer
+    from extractor.render.renderer import Light, PartRenderer
+    from extractor.render.renderer import MeshPart as RenderPart
+
+    model = _parts_model()
+    # a closed part too: PartRenderer culls its back faces and draws it first
+    parts = [RenderPart(p.vertices, p.faces, name=p.name, closed=(i == 1))
+             for i, p in enumerate(model.parts)]
+    k = Intrinsics(300, 300, 159.5, 89.5, 320, 180)
+    ref, fast = PartRenderer(gl, parts, 320, 180), PartIndexRenderer(gl, parts, 320, 180)
+    rng = np.random.default_rng(9)
+    try:
+        seen = set()
+        for i, T in enumerate(_poses(rng, 30)):
+            visible = rng.random(len(parts)) < 0.7 if i % 3 else None
+            ref.draw(k, T, visible=visible, light=Light())
+            want = ref.read(color=False, depth=False, index=True).part_index
+            fast.draw(k, T, visible=visible, light=Light())
+            got = fast.read(color=False, depth=False, index=True).part_index
+            assert got is not None and want is not None
+            assert got.dtype == want.dtype and np.array_equal(got, want), i
+            seen |= set(np.unique(got).tolist())
+        assert seen == {-1, 0, 1, 2, 3}  # every part won some pixels somewhere
+    finally:
+        ref.release()
+        fast.release()

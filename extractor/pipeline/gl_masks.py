@@ -11,8 +11,9 @@ Why they are fast on llvmpipe (measured on the 34-part car, 15k faces): most of 
 cost is vertex processing, which llvmpipe does on the calling thread, and the fragment
 shader. Both draw INDEXED meshes (7.5k unique vertices instead of a 45k-vertex triangle
 soup: each vertex is shaded once), only the runs of parts that are shown (hidden parts
-used to be drawn and clipped), and a mask needs no depth test (coverage is the union of
-the triangles whatever their depth). Every vertex gets the same clip position from the same
+used to be drawn and clipped); a mask needs no depth test (coverage is the union of
+the triangles whatever their depth), and of a closed part only one side (see
+``GLMaskRenderer.__call__``). Every vertex gets the same clip position from the same
 shader arithmetic as before and the triangles come in the same order, so the images are the
 same, pixel for pixel (tests/vision/test_gl_masks.py checks it against the previous way).
 """
@@ -77,6 +78,22 @@ def _indexed(vertices: Sequence[np.ndarray], faces: Sequence[np.ndarray]
             np.asarray(first, np.int64))
 
 
+def _closed(faces: np.ndarray) -> bool:
+    """Every edge of the mesh is walked once in each direction by its two faces: a closed,
+    consistently wound surface (either way round), no border, no edge of three faces."""
+    f = np.asarray(faces, np.int64).reshape(-1, 3)
+    if len(f) == 0 or (f[:, 0] == f[:, 1]).any() or (f[:, 1] == f[:, 2]).any() \
+            or (f[:, 2] == f[:, 0]).any():
+        return False
+    a = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
+    b = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+    n = int(f.max()) + 1
+    fwd = np.sort(a * n + b)
+    if (fwd[1:] == fwd[:-1]).any():  # a directed edge twice: inconsistent or non-manifold
+        return False
+    return bool(np.array_equal(fwd, np.sort(b * n + a)))
+
+
 class GLMaskRenderer:
     """A ``MaskRenderer`` for subsets (by part name) of one full model."""
 
@@ -94,8 +111,10 @@ class GLMaskRenderer:
         self.max_px = max_px
         self.color = ctx.renderbuffer((max_px, max_px), 1, dtype="f1")
         self.fbo = ctx.framebuffer([self.color])
+        self._closed = np.array([_closed(p.faces) for p in full.parts], bool)
         self._runs_key: tuple[str, ...] | None = None
-        self._runs: list[tuple[int, int]] = []
+        # (first index, count) runs of shown parts: closed ones, then the others
+        self._runs: tuple[list[tuple[int, int]], list[tuple[int, int]]] = ([], [])
 
     def __call__(self, model: RigidModel, T_cam_model: np.ndarray, k: Intrinsics) -> np.ndarray:
         if (k.width > self.max_px or k.height > self.max_px
@@ -105,10 +124,13 @@ class GLMaskRenderer:
         if key != self._runs_key:
             shown = np.zeros(len(self.names), bool)
             shown[[self.index[n] for n in key]] = True
-            self._runs = [(int(self._first[a]), int(self._first[b] - self._first[a]))
-                          for a, b in _runs(shown.tolist())]
+            closed, rest = ([(int(self._first[a]), int(self._first[b] - self._first[a]))
+                             for a, b in _runs((shown & c).tolist())]
+                            for c in (self._closed, ~self._closed))
+            self._runs = (closed, rest)
             self._runs_key = key
-        proj = opengl_projection(k, 1e-3 * max(model.diameter, 1e-6), 1e3 * model.diameter + 10)
+        near, far = 1e-3 * max(model.diameter, 1e-6), 1e3 * model.diameter + 10
+        proj = opengl_projection(k, near, far)
         mvp = proj @ np.asarray(T_cam_model, np.float64)
         self.prog["u_mvp"].write(mvp.T.astype("f4").tobytes())  # type: ignore[union-attr]
         self.fbo.use()
@@ -117,8 +139,28 @@ class GLMaskRenderer:
         self.fbo.clear(0.0)
         self.ctx.scissor = None
         self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-        for first, count in self._runs:
-            self.vao.render(moderngl.TRIANGLES, vertices=count, first=first)
+        # A closed, consistently wound part covers the same pixels with its faces towards
+        # the camera as with all of them (a ray through a pixel that crosses the surface
+        # crosses it both ways; a silhouette edge's two faces lie on the same side of it, so
+        # the fill rule treats an edge pixel alike for both): back faces are culled, half the
+        # rasterisation, whenever nothing is clipped by the near or far plane (the model's
+        # bounding sphere lies between them).
+        z = float(np.asarray(T_cam_model, np.float64)[2, :3] @ model.centre + T_cam_model[2, 3])
+        r = 0.5 * model.diameter
+        closed, rest = self._runs
+        if not (z - r > 2.0 * near and z + r < 0.5 * far):
+            closed, rest = [], sorted(closed + rest)
+        for runs, cull in ((closed, True), (rest, False)):
+            if not runs:
+                continue
+            if cull:
+                self.ctx.front_face = "ccw"  # outward faces look clockwise: the far side is kept
+                self.ctx.enable(moderngl.CULL_FACE)
+            else:
+                self.ctx.disable(moderngl.CULL_FACE)
+            for first, count in runs:
+                self.vao.render(moderngl.TRIANGLES, vertices=count, first=first)
+        self.ctx.disable(moderngl.CULL_FACE)
         self.ctx.enable(moderngl.DEPTH_TEST)  # the GL state the earlier version left behind
         raw = self.fbo.read(viewport=(0, 0, k.width, k.height), components=1, dtype="f1")
         # GL rows start at the bottom; the projection keeps OpenCV's y down, so the image

@@ -107,7 +107,15 @@ def _parts_model() -> RigidModel:
     meshes = [trimesh.creation.box(extents=(0.1, 0.04, 0.06)),
               trimesh.creation.icosphere(subdivisions=3, radius=0.03),
               trimesh.creation.icosphere(subdivisions=2, radius=0.02),
-              trimesh.creation.cylinder(radius=0.008, height=0.14, sections=24)]
+              trimesh.creation.cylinder(radius=0.008, height=0.14, sections=24),
+              trimesh.creation.box(extents=(0.03, 0.05, 0.02))]
+    # an open part (two faces missing: its inside shows through): drawn without culling
+    meshes[4] = trimesh.Trimesh(np.asarray(meshes[4].vertices) + np.array([0.0, 0.03, -0.02]),
+                                meshes[4].faces[2:],
+                                process=False)
+    # wound inwards (closed all the same): culling keeps its near faces, so it must not cull
+    # where the near plane cuts it
+    meshes[0] = trimesh.Trimesh(meshes[0].vertices, meshes[0].faces[:, ::-1], process=False)
     meshes[1].apply_translation((0.04, 0.01, 0.0))
     meshes[2].apply_translation((-0.045, -0.015, 0.02))
     meshes[3].apply_transform(trimesh.transformations.rotation_matrix(1.2, (0, 1, 0)))
@@ -134,7 +142,9 @@ def test_indexed_masks_equal_the_triangle_soup_masks(gl) -> None:  # type: ignor
     r = GLMaskRenderer(gl, model, max_px=700)
     drawn = 0
     try:
-        for i, T in enumerate(_poses(rng, 24)):
+        inside = np.eye(4)
+        inside[:3, 3] = (0.0, -0.015, -0.02)  # the camera inside the box, no other part
+        for i, T in enumerate([inside, *_poses(rng, 24)]):
             k = (Intrinsics(500, 500, 319.5, 179.5, 640, 360) if i % 2 else
                  Intrinsics(420, 420, 160.0 + i, 150.0, 321 + i, 301))
             keep = rng.random(len(names)) < 0.6
@@ -171,7 +181,19 @@ def test_part_index_renderer_equals_part_renderer(gl) -> None:  # type: ignore[n
             assert got is not None and want is not None
             assert got.dtype == want.dtype and np.array_equal(got, want), i
             seen |= set(np.unique(got).tolist())
-        assert seen == {-1, 0, 1, 2, 3}  # every part won some pixels somewhere
+        assert seen == {-1, 0, 1, 2, 3, 4}  # every part won some pixels somewhere
     finally:
         ref.release()
         fast.release()
+
+
+def test_closed_parts_are_told_from_open_and_inconsistent_ones() -> None:
+    from extractor.pipeline.gl_masks import _closed
+
+    f = np.asarray(trimesh.creation.box().faces)
+    assert _closed(f) and _closed(f[:, ::-1])  # wound either way round
+    assert not _closed(f[1:])  # a hole
+    flipped = f.copy()
+    flipped[0] = flipped[0, ::-1]
+    assert not _closed(flipped)  # one face wound against its neighbours
+    assert not _closed(np.vstack([f, f[:1]]))  # an edge of three faces

@@ -30,10 +30,6 @@ class PartColourModels:
         self.learned = np.zeros(n_parts, bool)
         self._p_fg = np.full((n_parts, self.n_bins), 0.5, np.float32)
 
-    def _hist(self, bins: np.ndarray) -> np.ndarray:
-        h = np.bincount(bins, minlength=self.n_bins).astype(np.float64)
-        return h / max(h.sum(), 1.0)
-
     def update(self, bins: np.ndarray, part_index: np.ndarray, region: np.ndarray,
                parts: np.ndarray, exclude: np.ndarray | None = None,
                rate: float | None = None) -> None:
@@ -43,17 +39,52 @@ class PartColourModels:
         ok = region if exclude is None else region & ~exclude
         idx = part_index[ok]
         b = bins[ok]
-        for p in parts:
-            mine = idx == p
-            n_fg = int(mine.sum())
-            if n_fg < 20 or mine.all():
-                continue
-            r = 1.0 if not self.learned[p] else (self.rate if rate is None else rate)
-            self.fg[p] = (1 - r) * self.fg[p] + r * self._hist(b[mine])
-            self.bg[p] = (1 - r) * self.bg[p] + r * self._hist(b[~mine])
-            f, g = self.fg[p] + _EPS, self.bg[p] + _EPS
-            self._p_fg[p] = (f / (f + g)).astype(np.float32)
-            self.learned[p] = True
+        parts = np.asarray(parts, np.int64).reshape(-1)
+        n_parts = len(self.fg)
+        if parts.size == 0:
+            return
+        if parts.min() < 0 or parts.max() >= n_parts:
+            raise ValueError(f"part indices must lie in [0, {n_parts})")
+        # all parts' colour counts in one pass over the region: row p + 1 counts part p's
+        # pixels, row 0 the rest; a part's background is every row but its own. Counts are
+        # integers (exact in float64 whatever the order of summation), so every histogram,
+        # blend and table below has the same bits as one bincount per part and side did.
+        own = idx.astype(np.int64) + 1
+        own[(own < 0) | (own > n_parts)] = 0
+        n_fg = np.bincount(own, minlength=n_parts + 1)[parts + 1]
+        cand, times = np.unique(parts[(n_fg >= 20) & (n_fg != idx.size)], return_counts=True)
+        if cand.size == 0:
+            return
+        joint = np.bincount(own * self.n_bins + b, minlength=(n_parts + 1) * self.n_bins)
+        joint = joint.reshape(n_parts + 1, self.n_bins)
+        all_n = np.bincount(b, minlength=self.n_bins)
+        for k in range(int(times.max())):  # a part listed twice learns twice, as before
+            rep = cand[times > k]
+            self._blend(rep, joint[rep + 1], all_n, rate)
+
+    def _blend(self, parts: np.ndarray, fg_n: np.ndarray, all_n: np.ndarray,
+               rate: float | None) -> None:
+        """One learning step for distinct ``parts`` from their colour counts (rows of
+        ``fg_n``; ``all_n`` counts the whole region): per element the arithmetic of
+        ``(1 - r) * model + r * (counts / total)``, in place."""
+        r = np.where(self.learned[parts], self.rate if rate is None else rate, 1.0)[:, None]
+        keep = 1 - r
+        out = []
+        for model, n in ((self.fg, fg_n), (self.bg, all_n[None, :] - fg_n)):
+            h = n.astype(np.float64)
+            h /= np.maximum(h.sum(axis=1, keepdims=True), 1.0)
+            h *= r
+            rows = model[parts]
+            rows *= keep
+            rows += h
+            model[parts] = rows
+            rows += _EPS
+            out.append(rows)
+        f, g = out
+        g += f
+        f /= g
+        self._p_fg[parts] = f
+        self.learned[parts] = True
 
     def pf_minus_pb(self, part: int, bins: np.ndarray) -> np.ndarray:
         """P_f - P_b = 2 P_f - 1 for the given pixel bins (any shape)."""

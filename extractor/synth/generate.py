@@ -146,6 +146,26 @@ def _offscreen_point(T_cw: np.ndarray, k: CameraIntrinsics, depth_m: float) -> n
     return _cam_point_to_world(T_cw, np.array([x, y, depth_m]))
 
 
+def _near_side_arm(st: StepTiming, script: Script, T_cw: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(shoulder, entry, exit) of an author who films the part's side and reaches in from
+    the image side the part is on, level with the object, rather than across the object
+    from beside the lens: the arm comes from outside the object's outline."""
+    c, r = script.center_w, script.radius_m
+    eye = -T_cw[:3, :3].T @ T_cw[:3, 3]
+    flat = np.array([1.0, 0.0, 1.0])
+    to_cam = (eye - c) * flat
+    to_cam /= max(float(np.linalg.norm(to_cam)), 1e-9)
+    right = T_cw[0, :3] * flat  # the camera's x axis in the world, on the table
+    right /= max(float(np.linalg.norm(right)), 1e-9)
+    sign = 1.0 if float((st.grasp_w - c) @ right) >= 0.0 else -1.0
+    d = sign * right + 0.35 * to_cam
+    d /= float(np.linalg.norm(d))
+    shoulder = c + 3.0 * r * d + UP * 0.8 * r
+    away = c + 6.0 * r * d + UP * 1.0 * r
+    return shoulder, away, away
+
+
 def _step_state(st: StepTiming, j: int, script: Script, k: CameraIntrinsics
                 ) -> tuple[np.ndarray, np.ndarray | None, float, np.ndarray]:
     """(part offset, grasp point or None when the hand is away, curl, shoulder) at frame j."""
@@ -154,9 +174,12 @@ def _step_state(st: StepTiming, j: int, script: Script, k: CameraIntrinsics
     T_in = script.camera_pose(st.reach0)
     T_out = script.camera_pose(st.end)
     dist = script.shot_at(st.reach0).distance_m
-    shoulder = _cam_point_to_world(T_in, np.array([0.30, 0.30, 0.05]))
-    entry = _offscreen_point(T_in, k, 0.6 * dist)
-    exit_ = _offscreen_point(T_out, k, 0.6 * dist)
+    if script.camera_keys:
+        shoulder, entry, exit_ = _near_side_arm(st, script, T_in)
+    else:
+        shoulder = _cam_point_to_world(T_in, np.array([0.30, 0.30, 0.05]))
+        entry = _offscreen_point(T_in, k, 0.6 * dist)
+        exit_ = _offscreen_point(T_out, k, 0.6 * dist)
     g0 = st.grasp_w
     zero = np.zeros(3)
     if j < st.grip0:

@@ -335,12 +335,12 @@ def main() -> int:
                 generate(small, d, SynthSettings(seed=seed, difficulty=diff))
             runs.append((d.name, small, d))
     if not args.no_car:
-        d = args.car_dir or root / f"car-easy-{args.car_seed}"
+        d = args.car_dir or root / f"car-follow-{args.car_seed}"
         if not (d / "truth.json").is_file():
-            # filmed in the author's order (parts.json), like the bundled sample: the
-            # tutorial's steps are the author's, so the truth's steps are too
+            # filmed like the bundled sample: in the author's order (parts.json), so the
+            # truth's steps are the author's, by a camera that turns to show each step
             generate(CAR, d, SynthSettings(seed=args.car_seed, difficulty="easy",
-                                           plan="stated"))
+                                           plan="stated", camera="follow"))
         runs.append((f"car-{d.name}", CAR, d))
     results = []
     for name, model_path, d in runs:

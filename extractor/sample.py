@@ -1,10 +1,10 @@
 """Rebuild the bundled sample: ``python -m extractor.sample [-o packages/toy-car.smtut]``.
 
 Synthesises a video of assets/toy_car/toy_car.glb (fixed seed, easy, the author's stated
-assembly order) into a temporary folder, extracts it into a package, validates the package
-and, only when the recovered sequence equals the synthetic truth (or with ``--force``), puts
-it at the output path: the bundled sample is the extractor's own output, never a half-right
-one.
+assembly order, a camera that turns to show each step) into a temporary folder, extracts it
+into a package, validates the package and, only when the recovered sequence equals the
+synthetic truth (or with ``--force``), puts it at the output path: the bundled sample is the
+extractor's own output, never a half-right one.
 Exit 0 when the package was written, 1 when the sequence was wrong (nothing replaced), 2 on
 bad input.
 """
@@ -43,9 +43,11 @@ def main(argv: list[str] | None = None) -> int:
         if not (video_dir / "truth.json").is_file():
             print(f"synthesising {CAR.name} (seed {args.seed}) into {video_dir}", file=sys.stderr)
             # filmed in the author's order (assets/toy_car/parts.json): the package's steps
-            # are the author's steps, and so are the truth's it is checked against
+            # are the author's steps, and so are the truth's it is checked against; the
+            # camera turns to show each step, as an author filming a tutorial does (from
+            # one framing the front bumper is never in view)
             generate(CAR, video_dir, SynthSettings(seed=args.seed, difficulty="easy",
-                                                   plan="stated"))
+                                                   plan="stated", camera="follow"))
         tmp_out = work / "toy-car.smtut"
         report = extract(video_dir / "video.mp4", CAR, tmp_out,
                          ExtractOptions(intrinsics=video_dir / "intrinsics.json",

@@ -255,6 +255,8 @@ class SequenceExtractor:
         visible = np.array([pid in present for pid in self.ids])
         a_new = colour_agreement(rgb, self.renderer, self.k, new, visible, hands)
         a_old = colour_agreement(rgb, self.renderer, self.k, current, visible, hands)
+        if self.trace is not None:
+            self.trace(-1, {"~register": f"colours new {a_new:.3f} tracked {a_old:.3f}"})
         if a_new > a_old + 0.02:
             return new
         model = self._model_of(frozenset(present))

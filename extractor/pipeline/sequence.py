@@ -34,7 +34,7 @@ from extractor.geometry.graph import AssemblyGraph
 from extractor.geometry.model import AssemblyModel
 from extractor.output.labels import Circle, mask_stats
 from extractor.pipeline.colours import colour_agreement
-from extractor.pipeline.gl_masks import GLMaskRenderer
+from extractor.pipeline.gl_masks import GLMaskRenderer, PartIndexRenderer
 from extractor.pipeline.part_colours import PartColourModels, colour_bins
 from extractor.pipeline.register import FirstPose, register_first
 from extractor.render.renderer import Light, MeshPart, PartRenderer
@@ -177,9 +177,11 @@ class SequenceExtractor:
         # of the pixels to read back from GL and to histogram, the same decisions
         self.ks = k.scaled(max(1, k.width // self.settings.stats_downscale),
                            max(1, k.height // self.settings.stats_downscale))
-        self.stats_renderer = PartRenderer(ctx, [MeshPart(p.vertices, p.faces, name=p.name)
-                                                 for p in self.rigid.parts],
-                                           self.ks.width, self.ks.height)
+        # only the part index is read: the index-only renderer (gl_masks.py), the same
+        # pixels at about a third of PartRenderer's time on llvmpipe
+        self.stats_renderer = PartIndexRenderer(
+            ctx, [MeshPart(p.vertices, p.faces, name=p.name) for p in self.rigid.parts],
+            self.ks.width, self.ks.height)
         self.blockers = _grounded_blockers(graph, self.ids,
                                            [p.vertices for p in self.rigid.parts])
         self.part_bounds = [np.stack([p.vertices.min(0), p.vertices.max(0)])

@@ -111,6 +111,11 @@ class ColourHistograms:
         f, b = self.fg + _EPS, self.bg + _EPS
         self.log_odds = np.log(f / b).astype(np.float32)
         self.p_fg = (f / (f + b)).astype(np.float32)
+        # the tables the tracker reads along its lines: one more entry for the code of a
+        # sample that says nothing (off the frame or excluded), log-odds 0; float64 values
+        # of the float32 tables, so the sums along the lines are the same
+        self.log_odds_lines = np.append(self.log_odds.astype(np.float64), 0.0)
+        self.p_fg_lines = np.append(self.p_fg, np.float32(0.5))
 
     @staticmethod
     def _hist(bins: np.ndarray, n: int) -> np.ndarray:
@@ -140,12 +145,18 @@ class ColourHistograms:
         return h
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    """(N, 3) -> (N, 3, 3) cross-product matrices."""
-    z = np.zeros(len(v))
-    return np.stack([np.stack([z, -v[:, 2], v[:, 1]], 1),
-                     np.stack([v[:, 2], z, -v[:, 0]], 1),
-                     np.stack([-v[:, 1], v[:, 0], z], 1)], 1)
+def _segment_sums(a: np.ndarray) -> np.ndarray:
+    """``a.sum(2)`` of an (N, S, k) array: numpy adds a short (k < 8) strided axis one
+    element after the other, which k - 1 whole-array additions do with the same roundings
+    at a fraction of the cost (tests check the bits against ``sum``); longer axes go to
+    numpy's pairwise sum."""
+    k = a.shape[2]
+    if k >= 8 or k == 0:
+        return a.sum(2)
+    out = a[:, :, 0].copy()
+    for j in range(1, k):
+        out += a[:, :, j]
+    return out
 
 
 def _rodrigues(w: np.ndarray) -> np.ndarray:
@@ -217,6 +228,10 @@ class RegionTracker:
         self._bins: np.ndarray | None = None
         self._bins_key: tuple[object, ...] | None = None
         self._bins_frame: np.ndarray | None = None
+        self._codes: np.ndarray | None = None
+        self._codes_key: tuple[object, ...] | None = None
+        self._codes_refs: tuple[np.ndarray, np.ndarray | None] | None = None
+        self._step_tables: dict[tuple[float, ...], tuple[np.ndarray, ...]] = {}
         self._last_samples: ContourSamples | None = None
         self._views: dict[int, tuple[RigidModel, ContourViews]] = {}
 
@@ -249,21 +264,51 @@ class RegionTracker:
             self._bins_frame = frame_bgr  # keeps id() unique while cached
         return self._bins
 
-    def _gather(self, frame_bgr: np.ndarray, exclusion: np.ndarray | None, cs: ContourSamples,
-                offsets_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Colour bins and validity of the pixels along every line at the offsets (N, M)."""
+    def _frame_codes(self, frame_bgr: np.ndarray, exclusion: np.ndarray | None
+                     ) -> np.ndarray:
+        """Flat colour-bin image of a frame with a one-pixel border, bins of excluded pixels
+        and of the border replaced by the code ``n_bins`` (says nothing), computed once per
+        frame and exclusion mask and reused by every Newton step and hypothesis."""
+        key = (id(frame_bgr), frame_bgr.shape, self.histograms.bits, id(exclusion))
+        if self._codes_key != key or self._codes is None:
+            h, w = frame_bgr.shape[:2]
+            none = 1 << (3 * self.histograms.bits)
+            codes = np.full((h + 2, w + 2), none, np.uint16)
+            codes[1:-1, 1:-1] = self._frame_bins(frame_bgr).reshape(h, w)
+            if exclusion is not None:
+                if exclusion.shape[:2] != (h, w):
+                    raise ValueError(f"exclusion mask is {exclusion.shape[:2]}, frame {(h, w)}")
+                np.copyto(codes[1:-1, 1:-1], np.uint16(none),
+                          where=np.asarray(exclusion).reshape(h, w) > 0)
+            self._codes = codes.ravel()
+            self._codes_key = key
+            self._codes_refs = (frame_bgr, exclusion)  # keeps the ids unique while cached
+        return self._codes
+
+    def _line_codes(self, frame_bgr: np.ndarray, exclusion: np.ndarray | None,
+                    cs: ContourSamples, offsets_px: np.ndarray) -> np.ndarray:
+        """Colour bin of the pixel at each offset along every line (N, M); ``n_bins`` where
+        the sample says nothing (off the frame, or excluded): index the histograms'
+        ``*_lines`` tables with these."""
         h, w = frame_bgr.shape[:2]
-        # +0.5 then truncation rounds to the nearest pixel wherever the point is in the image
+        codes = self._frame_codes(frame_bgr, exclusion)
+        # +0.5 then flooring picks the nearest pixel; off the frame lands on the border
         xf = cs.centres_px[:, 0:1] + 0.5 + offsets_px[None, :] * cs.normals_px[:, 0:1]
         yf = cs.centres_px[:, 1:2] + 0.5 + offsets_px[None, :] * cs.normals_px[:, 1:2]
-        valid = (xf >= 0) & (xf < w) & (yf >= 0) & (yf < h)
-        x = np.clip(xf, 0, w - 1).astype(np.int32)
-        y = np.clip(yf, 0, h - 1).astype(np.int32)
-        flat = y * w + x
-        bins = np.take(self._frame_bins(frame_bgr), flat)
-        if exclusion is not None:
-            valid &= ~np.take(exclusion.reshape(-1) > 0, flat)
-        return bins, valid
+        x = np.clip(np.floor(xf, out=xf), -1, w, out=xf).astype(np.int32)
+        y = np.clip(np.floor(yf, out=yf), -1, h, out=yf).astype(np.int32)
+        y += 1
+        y *= w + 2
+        y += x
+        y += 1
+        return np.take(codes, y)
+
+    def _gather(self, frame_bgr: np.ndarray, exclusion: np.ndarray | None, cs: ContourSamples,
+                offsets_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Colour bins and validity of the pixels along every line at the offsets (N, M):
+        valid where in the frame and not excluded (invalid ones have the code ``n_bins``)."""
+        bins = self._line_codes(frame_bgr, exclusion, cs, offsets_px)
+        return bins, bins != (1 << (3 * self.histograms.bits))
 
     def update_histograms(self, frame_bgr: np.ndarray, model: RigidModel, pose: np.ndarray,
                           exclusion: np.ndarray | None = None, rate: float | None = None,
@@ -294,13 +339,35 @@ class RegionTracker:
         b = s.confidence_band_px
         off = np.concatenate([-np.arange(1, b + 1), np.arange(1, b + 1)]).astype(np.float64)
         bins, valid = self._gather(frame_bgr, exclusion, cs, off)
-        pf = self.histograms.p_fg[bins]
+        pf = np.take(self.histograms.p_fg_lines, bins)
         inside = (off < 0)[None, :] & valid
         outside = (off > 0)[None, :] & valid
         if inside.sum() < 10 or outside.sum() < 10:
             return 0.0
         sep = pf[inside].mean() + (1.0 - pf[outside]).mean() - 1.0
         return float(np.clip(sep, 0.0, 1.0))
+
+    def _tables(self, scale: int) -> tuple[np.ndarray, ...]:
+        """Per settings and scale, what every Newton step uses: the contour positions d (in
+        segments), the smoothed step h_f(r - d) per position and segment and 1 - h_f, the
+        pixel offsets along a line, the Tikhonov matrix."""
+        s = self.settings
+        key = (s.segments_per_side, s.function_slope, s.function_amplitude, scale,
+               s.tikhonov_rotation, s.tikhonov_translation)
+        hit = self._step_tables.get(key)
+        if hit is None:
+            L = s.segments_per_side
+            r = np.arange(-L, L) + 0.5  # segment centres, in segments
+            D = L - 2
+            d = np.arange(-D, D + 1, dtype=np.float64)
+            x = (r[None, :] - d[:, None]) / (2 * s.function_slope)
+            hf = 0.5 - s.function_amplitude * np.tanh(x)
+            # pixel offsets, grouped by segment: segment j covers [j*scale, (j+1)*scale)
+            off = (np.arange(-L * scale, L * scale) + 0.5).astype(np.float64)
+            reg = np.diag([s.tikhonov_rotation] * 3 + [s.tikhonov_translation] * 3)
+            hit = (d, hf, 1 - hf, off, reg)
+            self._step_tables[key] = hit
+        return hit
 
     def _newton_step(self, frame_bgr: np.ndarray, model: RigidModel, pose: np.ndarray,
                      scale: int, exclusion: np.ndarray | None) -> tuple[np.ndarray, int]:
@@ -310,19 +377,16 @@ class RegionTracker:
         if n < 6:
             return pose, n
         L = s.segments_per_side
-        # pixel offsets, grouped by segment: segment j covers [j*scale, (j+1)*scale)
-        off = (np.arange(-L * scale, L * scale) + 0.5).astype(np.float64)
-        bins, valid = self._gather(frame_bgr, exclusion, cs, off)
-        lo = np.where(valid, self.histograms.log_odds[bins], 0.0).astype(np.float64)
-        seg_lo = lo.reshape(n, 2 * L, scale).sum(2)
+        d, hf, one_minus_hf, off, reg = self._tables(scale)
+        bins = self._line_codes(frame_bgr, exclusion, cs, off)
+        lo = np.take(self.histograms.log_odds_lines, bins)  # 0 where a sample says nothing
+        seg_lo = _segment_sums(lo.reshape(n, 2 * L, scale))
         seg_pf = 1.0 / (1.0 + np.exp(-np.clip(seg_lo, -30, 30)))
-        r = np.arange(-L, L) + 0.5  # segment centres, in segments
-        D = L - 2
-        d = np.arange(-D, D + 1, dtype=np.float64)
-        x = (r[None, :] - d[:, None]) / (2 * s.function_slope)
-        hf = 0.5 - s.function_amplitude * np.tanh(x)
-        mix = hf[None] * seg_pf[:, None, :] + (1 - hf[None]) * (1 - seg_pf[:, None, :])
-        logp = np.log(np.maximum(mix, 1e-12)).sum(2)  # (n, K)
+        # the smoothed-step mixture per line, position and segment, in two buffers
+        mix = np.multiply(hf[None], seg_pf[:, None, :])
+        mix += np.multiply(one_minus_hf[None], (1 - seg_pf)[:, None, :])
+        np.maximum(mix, 1e-12, out=mix)
+        logp = np.log(mix, out=mix).sum(2)  # (n, K)
         logp -= logp.max(1, keepdims=True)
         p = np.exp(logp)
         p /= p.sum(1, keepdims=True)
@@ -335,18 +399,26 @@ class RegionTracker:
         diam = model.diameter
         z = np.maximum(Xc[:, 2], _EPS)
         fx, fy = self.k.fx, self.k.fy
-        Jp = np.zeros((n, 2, 3))
-        Jp[:, 0, 0] = fx / z
-        Jp[:, 0, 2] = -fx * Xc[:, 0] / z**2
-        Jp[:, 1, 1] = fy / z
-        Jp[:, 1, 2] = -fy * Xc[:, 1] / z**2
-        nJp = np.einsum("ni,nij->nj", cs.normals_px, Jp)  # (n, 3)
-        J = np.concatenate([-np.einsum("nj,njk->nk", nJp, _skew(Xc - centre_c)),
-                            nJp * diam], 1)  # (n, 6): d(offset)/d(omega, v)
+        # the normal times the projection's Jacobian (n, 3) and its cross product with the
+        # point about the centre, written out (the products and sums einsum formed with
+        # the Jacobian's and the skew matrix's zeros, without them)
+        nx, ny = cs.normals_px[:, 0], cs.normals_px[:, 1]
+        z2 = z**2
+        a0 = nx * (fx / z)
+        a1 = ny * (fy / z)
+        a2 = nx * (-fx * Xc[:, 0] / z2) + ny * (-fy * Xc[:, 1] / z2)
+        v = Xc - centre_c
+        v0, v1, v2 = v[:, 0], v[:, 1], v[:, 2]
+        J = np.empty((n, 6))
+        J[:, 0] = -(a1 * v2 + a2 * -v1)
+        J[:, 1] = -(a0 * -v2 + a2 * v0)
+        J[:, 2] = -(a0 * v1 + a1 * -v0)
+        J[:, 3] = a0 * diam
+        J[:, 4] = a1 * diam
+        J[:, 5] = a2 * diam  # (n, 6): d(offset)/d(omega, v)
         wgt = 1.0 / var_px
         H = (J * wgt[:, None]).T @ J
         g = (J * (wgt * mu_px)[:, None]).sum(0)
-        reg = np.diag([s.tikhonov_rotation] * 3 + [s.tikhonov_translation] * 3)
         delta = np.linalg.solve(H + reg, g)
         R_d = _rodrigues(delta[:3])
         new = pose.copy()

@@ -34,6 +34,7 @@ from extractor.geometry.graph import AssemblyGraph
 from extractor.geometry.model import AssemblyModel
 from extractor.output.labels import Circle, mask_stats
 from extractor.pipeline.colours import colour_agreement
+from extractor.pipeline.fall_time import fall_frame, place_by_fall
 from extractor.pipeline.gl_masks import GLMaskRenderer, PartIndexRenderer
 from extractor.pipeline.part_colours import PartColourModels, colour_bins
 from extractor.pipeline.register import FirstPose, register_first
@@ -80,13 +81,21 @@ class SequenceSettings:
     hypothesis_margin: float = 0.05  # a hypothesis must beat the full assembly by this
     # ... and by this, in frames_below evaluations in a row, to count as the part's removal
     hypothesis_evidence: float = 0.2
+    # ... or, chosen as the best explanation (by hypothesis_margin) this many frames in a row
+    hypothesis_wins: int = 10
+    # an inferred part whose own (too small to judge) evidence fell is placed at that fall
+    # among the detected removals, not with the removal that inferred it (fall_time.py)
+    fall_timing: bool = True
     # removal relative to each part's own level: P(O_k) of its first informative frames
     # (while it is surely present) is its reference; it is removed below
     # min(t_removed, removal_share * reference), and a reference under min_reference means
     # its colours cannot tell it from its surroundings: it is inferred like a small part
-    reference_frames: int = 5
+    reference_frames: int = 12
     removal_share: float = 0.5
     min_reference: float = 0.25
+    # a part is judged gone only in frames with no hand within this many pixels (or the
+    # part's own size, if larger) of its box; negative: hands near do not matter
+    hand_clear_px: int = 24
     hand_fit_frames: int = 16
     hand_fit_span: int = 60  # frames before the last one used for the first hand fit
     hand_refit_every: int = 240
@@ -267,9 +276,11 @@ class SequenceExtractor:
 
     # -- per-part evidence ---------------------------------------------------------------
     def _part_stats(self, part_index: np.ndarray, bins: np.ndarray, hands: np.ndarray
-                    ) -> dict[int, tuple[int, bool, bool, float, float]]:
-        """Per visible part: (pixels, detectable footprint, hand share, P(O_k) over the
-        footprint minus hands), all parts in one pass over the object's pixels."""
+                    ) -> dict[int, tuple[int, bool, bool, float, float,
+                                         tuple[int, int, int, int]]]:
+        """Per visible part: (pixels, detectable footprint, solid footprint, hand share,
+        P(O_k) over the footprint minus hands, bounding box y0, y1, x0, x1 inclusive), all
+        parts in one pass over the object's pixels."""
         ys, xs = np.nonzero(part_index >= 0)
         if ys.size == 0:
             return {}
@@ -284,14 +295,16 @@ class SequenceExtractor:
         rs = self.settings.removal
         need = rs.min_footprint_px / self.settings.stats_downscale
         need_px = rs.min_footprint_fill * need * need
-        out: dict[int, tuple[int, bool, bool, float, float]] = {}
+        out: dict[int, tuple[int, bool, bool, float, float, tuple[int, int, int, int]]] = {}
         for p in np.flatnonzero(count):
             sel = idx == p
             py, px = ys[sel], xs[sel]
-            big = bool(py.max() - py.min() + 1 >= need and px.max() - px.min() + 1 >= need)
+            box = (int(py.min()), int(py.max()), int(px.min()), int(px.max()))
+            big = bool(box[1] - box[0] + 1 >= need and box[3] - box[2] + 1 >= need)
             share = float(hand_n[p] / count[p])
             conf = float(diff_sum[p] / free_n[p]) if free_n[p] > 0 else 0.0
-            out[int(p)] = (int(count[p]), big, big and bool(count[p] >= need_px), share, conf)
+            out[int(p)] = (int(count[p]), big, big and bool(count[p] >= need_px), share, conf,
+                           box)
         return out
 
     def _fit_hands(self, frame: Callable[[int], np.ndarray], frames: list[int],
@@ -343,6 +356,8 @@ class SequenceExtractor:
                                                           last, s.hand_fit_frames).round())]
         self._fit_hands(frame, near_end, {f: pose for f in near_end}, present)
         events: list[tuple[str, int, list[list[str]]]] = []  # (part, frame, inferred steps)
+        evidence: dict[str, list[tuple[int, float]]] = {}  # part -> (frame, P(O_k)) read
+        fall_of: dict[str, int] = {}  # inferred part -> the frame its evidence fell
         overlap = {pid: 0.0 for pid in self.ids}
         overlap_t = dict(overlap)  # overlap-weighted sum of the pass's frame counter
         history: dict[str, list[tuple[int, float, float]]] = {}  # (frame, P(O_k), level)
@@ -352,6 +367,7 @@ class SequenceExtractor:
         suspects: set[str] = set()
         touched: set[str] = set()  # judged parts with hand pixels on their footprint
         beaten: dict[str, list[int]] = {}  # part -> [first frame, frames] its hypothesis won
+        won: dict[str, list[int]] = {}  # part -> [first frame, frames] it gave the pose
         handled = 0.0  # the largest touched part's share of the object's footprint
         held_parts: set[str] = set()  # the large touched parts when the current hold began
         touched_share: dict[str, float] = {}
@@ -387,7 +403,7 @@ class SequenceExtractor:
             if s.hypotheses and len(present) > 1:
                 # every frame: the parts that look gone and those a hand is on (a part only
                 # leaves in a hand; lifting a large one drags the full model's contour along)
-                cands = sorted((suspects | touched | set(beaten)) & free)
+                cands = sorted((suspects | touched | set(beaten) | set(won)) & free)
                 if done % max(s.hypothesis_every, 1) == 0:
                     cands = sorted(free)
                 hyps += [self._model_of(frozenset(present - {p})) for p in cands]
@@ -404,6 +420,12 @@ class SequenceExtractor:
                     beaten.setdefault(p, [i, 0])[1] += 1
                 else:
                     beaten.pop(p, None)
+            # ... and the outline can also say a part is there: without it the model fits
+            # clearly worse (a thin grille looks gone where a missing bumper drags the
+            # whole model's pose a few pixels off); its colours are not trusted then
+            outline_present = {p for j, p in enumerate(cands, start=1)
+                               if results[j].confidence <= results[0].confidence
+                               - s.hypothesis_margin}
             if self.trace is not None:
                 self.trace(i, {"~hyps": " ".join(
                     f"{'full' if j == 0 else cands[j - 1]}={r.confidence:.2f}"
@@ -411,6 +433,7 @@ class SequenceExtractor:
             # prefer the full assembly unless a hypothesis is clearly better
             if results[0].confidence >= results[best].confidence - s.hypothesis_margin:
                 best = 0
+            winner = cands[best - 1] if best > 0 else None
             pose, conf = results[best].pose, float(results[best].confidence)
             holding = False
             if conf < s.confident:
@@ -434,6 +457,7 @@ class SequenceExtractor:
                         {max(touched_share, key=touched_share.__getitem__)}
                 if held > conf + s.hold_margin or holding:
                     pose, conf = prev, held
+                    winner = None
             hold_run = hold_run + 1 if holding else 0
             if conf > s.confident:
                 good = 0.9 * good + 0.1 * conf
@@ -481,6 +505,7 @@ class SequenceExtractor:
             why: dict[str, str] = {}  # for self.trace: why each part was or was not judged
             tracing = self.trace is not None
             touched_now: set[str] = set()
+            near_below: set[str] = set()
             for pid in sorted(present):
                 st = stats.get(self.index[pid])
                 if st is None:
@@ -488,7 +513,9 @@ class SequenceExtractor:
                     undetectable.add(pid)
                     slivers.discard(pid)
                     continue
-                n_px, big, solid, share, p_o = st
+                n_px, big, solid, share, p_o, box = st
+                if (1.0 - share) * n_px >= 4:  # a clock for inferred parts (fall_time.py)
+                    evidence.setdefault(pid, []).append((i, p_o))
                 why[pid] = f"{p_o:+.2f} px{n_px} hand{share:.2f}" if tracing else ""
                 if big:
                     seen_big.add(pid)
@@ -536,12 +563,26 @@ class SequenceExtractor:
                     continue
                 level = min(rs.t_removed, s.removal_share * float(np.median(ref)))
                 verdict = Verdict.BELOW if p_o < level else Verdict.PRESENT
-                observations[pid] = PartObservation(verdict, p_o, n_px, share)
                 hist = history.setdefault(pid, [])
                 hist.append((i, p_o, level))
                 if len(hist) > 64:
                     del hist[:32]
-            suspects = {p for p, o in observations.items() if o.verdict is Verdict.BELOW}
+                if verdict is Verdict.BELOW and pid in outline_present:
+                    why[pid] += " outline"
+                    near_below.add(pid)
+                    continue
+                if verdict is Verdict.BELOW and s.hand_clear_px >= 0 and _hand_near_box(
+                        small_hands, box, s.hand_clear_px // s.stats_downscale):
+                    # a part leaves in a hand, and what the hand carries past other parts
+                    # hides them (a bumper carried across the grille): "gone" counts only
+                    # once the hands are clear of the part; the onset is still found in
+                    # the history, and the part stays a suspect for the hypotheses
+                    why[pid] += " near"
+                    near_below.add(pid)
+                    continue
+                observations[pid] = PartObservation(verdict, p_o, n_px, share)
+            suspects = {p for p, o in observations.items() if o.verdict is Verdict.BELOW} | \
+                near_below
             touched = touched_now & free  # only a removable part can be moving away
             total_px = sum(st[0] for st in stats.values())
             touched_share = {p: stats[self.index[p]][0] / total_px for p in touched} \
@@ -551,10 +592,25 @@ class SequenceExtractor:
                 for p, o in observations.items():
                     why[p] += " BELOW" if o.verdict is Verdict.BELOW else " judged"
                 self.trace(i, why)
-            gone_by_outline = [(p, first) for p, (first, n) in beaten.items()
+            # the model without p was the best explanation of the frame, frame after
+            # frame, with p not under a hand (a hand over a part's outline can make the
+            # model without it fit better for a while): p has gone even where neither its
+            # colours (a bumper's seat showing a chassis nearly its colour) nor the outline
+            # alone pass their thresholds
+            for p in list(won):
+                if p != winner:
+                    won.pop(p)
+            if winner is not None:
+                st = stats.get(self.index[winner])
+                if st is None or st[3] <= rs.max_hand_share:
+                    won.setdefault(winner, [i, 0])[1] += 1
+            gone_by_outline = [(p, first) for p, (first, n) in won.items()
+                               if n >= s.hypothesis_wins and p in present]
+            gone_by_outline += [(p, first) for p, (first, n) in beaten.items()
                                if n >= rs.frames_below and p in present]
             for p, _ in gone_by_outline:
                 beaten.pop(p, None)
+                won.pop(p, None)
             for pid, at in detector.update(i, observations) + gone_by_outline:
                 if pid not in present:
                     continue
@@ -572,6 +628,11 @@ class SequenceExtractor:
                     inferred.append(mates)
                     gone |= set(mates)
                 events.append((pid, at, inferred))
+                if s.fall_timing:
+                    for q in gone:
+                        fell = fall_frame(evidence.get(q, []))
+                        if fell is not None:
+                            fall_of[q] = fell
                 present -= gone | {pid}
                 undetectable -= gone
                 colourless -= gone
@@ -611,7 +672,8 @@ class SequenceExtractor:
                 rest[-1].append(p)
             else:
                 rest.append([p])
-        seq = _assemble_steps(events, rest, n_frames)
+        events, alone = place_by_fall(events, fall_of)
+        seq = _assemble_steps(events, rest, n_frames, alone)
         removal_frames = {p: f + 1 for p, f, _ in events}
         for _, f, inferred in events:
             for group in inferred:
@@ -642,6 +704,15 @@ def _grounded_blockers(graph: AssemblyGraph, ids: list[str], vertices: list[np.n
             sets = keep or sets
         out[pid] = sets
     return out
+
+
+def _hand_near_box(hands: np.ndarray, box: tuple[int, int, int, int], margin_px: int
+                   ) -> bool:
+    """Any hand pixel within ``margin_px``, or the box's own larger side, of the box
+    (y0, y1, x0, x1 inclusive, in the pixels of ``hands``)."""
+    y0, y1, x0, x1 = box
+    m = max(margin_px, y1 - y0 + 1, x1 - x0 + 1)
+    return bool(hands[max(0, y0 - m):y1 + m + 1, max(0, x0 - m):x1 + m + 1].any())
 
 
 def _hands_near(hands: np.ndarray, footprint: np.ndarray, band_px: int = 24) -> float:
@@ -675,7 +746,8 @@ def _onset(history: list[tuple[int, float, float]], at: int, reference: float) -
 
 
 def _assemble_steps(events: list[tuple[str, int, list[list[str]]]], rest: list[list[str]],
-                    n_frames: int) -> list[RecoveredStep]:
+                    n_frames: int, alone: set[str] | frozenset[str] = frozenset()
+                    ) -> list[RecoveredStep]:
     """Removal events (backward order) -> assembly steps (forward order) with frame ranges.
 
     A detected removal at frame f (the last frame without the part) is, forwards, the step
@@ -688,7 +760,8 @@ def _assemble_steps(events: list[tuple[str, int, list[list[str]]]], rest: list[l
     prev_end = 0
     for pid, f, inferred in reversed(events):
         end = min(f + 1, n_frames - 1)
-        out.append(RecoveredStep((pid,), (), (prev_end, end)))
+        # ``alone``: an inferred part placed by its own evidence's fall (fall_time.py)
+        out.append(RecoveredStep((pid,), (pid,) if pid in alone else (), (prev_end, end)))
         for group in reversed(inferred):  # disassembly order -> assembly order
             out.append(RecoveredStep(tuple(group), tuple(group), (prev_end, end)))
         prev_end = end

@@ -1,0 +1,71 @@
+"""fall_time: the fall of a small part's own evidence places it among the detected removals."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from extractor.pipeline.fall_time import fall_frame, place_by_fall
+
+
+def _series(levels: list[tuple[int, float]], start: int = 1000, noise: float = 0.08,
+            seed: int = 0) -> list[tuple[int, float]]:
+    """(frame, P) read backwards from ``start``: ``levels`` = [(frames, mean P), ...]."""
+    rng = np.random.default_rng(seed)
+    out, f = [], start
+    for n, mean in levels:
+        for _ in range(n):
+            out.append((f, float(mean + rng.normal(0.0, noise))))
+            f -= 1
+    return out
+
+
+def test_the_fall_is_the_first_frame_of_the_drop_despite_noise_and_blips() -> None:
+    s = _series([(40, 0.8), (30, 0.1)])
+    s[20] = (s[20][0], -0.5)  # a one-frame blip (a hand's shadow) is not a fall
+    s[21] = (s[21][0], -0.4)
+    fell = fall_frame(s)
+    assert fell is not None and abs(fell - (1000 - 40)) <= 4
+
+
+def test_no_fall_without_a_drop_a_clear_early_level_or_enough_frames() -> None:
+    assert fall_frame(_series([(80, 0.8)])) is None  # still there
+    assert fall_frame(_series([(40, 0.2), (40, -0.5)])) is None  # colours never told it apart
+    assert fall_frame(_series([(10, 0.8), (5, 0.0)])) is None  # too few frames to say
+
+
+def test_timed_inferred_parts_are_placed_at_their_fall_among_the_detected_removals() -> None:
+    # reading order (backwards): the taillights fell before the grille was seen leaving,
+    # the headlight after it; all three were inferred when the shell left (they block it)
+    events = [("rear_bumper", 2255, []), ("spoiler", 1909, [["s1", "s2"]]),
+              ("grille", 1721, []),
+              ("shell", 1458, [["screw"], ["tail_l", "tail_r"], ["head"]])]
+    out, alone = place_by_fall(events, {"tail_l": 1850, "tail_r": 1860, "head": 1700})
+    assert [e[0] for e in out] == ["rear_bumper", "spoiler", "tail_r", "tail_l", "grille",
+                                   "head", "shell"]
+    assert alone == {"tail_l", "tail_r", "head"}
+    assert dict((e[0], e[2]) for e in out)["shell"] == [["screw"]]  # untimed: stays inferred
+    assert dict((e[0], e[2]) for e in out)["spoiler"] == [["s1", "s2"]]
+
+
+def test_a_part_that_fell_after_the_removal_needing_it_gone_stays_just_before_it() -> None:
+    events = [("a", 900, []), ("b", 500, [["x"]])]
+    out, alone = place_by_fall(events, {"x": 300})  # impossible by the graph: clamp
+    assert [e[0] for e in out] == ["a", "x", "b"]
+    assert out[1][1] == 501 and alone == {"x"}
+
+
+def test_parts_placed_alone_are_still_reported_as_inferred() -> None:
+    from extractor.pipeline.sequence import _assemble_steps
+
+    out, alone = place_by_fall([("grille", 1721, []), ("shell", 1458, [["head"]])],
+                               {"head": 1800})
+    steps = _assemble_steps(out, [], 3000, alone)  # assembly order: shell, grille, head
+    assert [(s.parts, s.inferred) for s in steps] == [
+        (("shell",), ()), (("grille",), ()), (("head",), ("head",))]
+
+
+def test_a_dip_that_comes_back_is_no_fall_the_later_one_that_stays_is() -> None:
+    # a hand's shadow (or a part carried past) for 20 frames, then the real removal
+    s = _series([(40, 0.8), (20, 0.1), (40, 0.8), (30, 0.05)])
+    fell = fall_frame(s)
+    assert fell is not None and abs(fell - (1000 - 100)) <= 4

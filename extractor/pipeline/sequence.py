@@ -37,6 +37,15 @@ from extractor.pipeline.colours import colour_agreement
 from extractor.pipeline.fall_time import fall_frame, place_by_fall
 from extractor.pipeline.gl_masks import GLMaskRenderer, PartIndexRenderer
 from extractor.pipeline.part_colours import PartColourModels, colour_bins
+from extractor.pipeline.recovered import (
+    RecoveredSequence,
+    RecoveredStep,
+    TrackingLostError,
+    assemble_steps,
+    merge_by_plan,
+    removal_onset,
+)
+from extractor.pipeline.regions import bbox_px, grounded_blockers, hand_near_box, hands_near
 from extractor.pipeline.register import FirstPose, register_first
 from extractor.render.renderer import Light, MeshPart, PartRenderer
 from extractor.vision.camera import Intrinsics
@@ -102,63 +111,6 @@ class SequenceSettings:
     register_rect: tuple[int, int, int, int] | None = None
 
 
-@dataclass(frozen=True)
-class RecoveredStep:
-    parts: tuple[str, ...]  # every part of the step
-    inferred: tuple[str, ...]  # those inferred from the graph rather than seen leaving
-    frames: tuple[int, int]  # [first, last] source frames (forward) of the step's action
-
-
-@dataclass
-class RecoveredSequence:
-    steps: list[RecoveredStep]  # assembly order
-    poses: dict[int, np.ndarray]  # frame -> T_cam_model (world-to-camera), OpenCV axes
-    confidences: dict[int, float]
-    removal_frames: dict[str, int]  # part -> frame (forward) at which it is in place
-    undetectable: set[str]
-    registrations: int = 1
-    hand_pixels: dict[int, int] = field(default_factory=dict)
-    register_s: float = 0.0  # time in (re-)registration and hand-model fits, of the pass
-    # per tracked frame: hand-and-tool pixel count and enclosing circle (labels.mask_stats),
-    # so the labels do not segment the hands of every frame again
-    hand_stats: dict[int, tuple[int, Circle | None]] = field(default_factory=dict)
-
-    def to_json(self) -> dict[str, object]:
-        return {
-            "steps": [{"parts": list(s.parts), "inferred": list(s.inferred),
-                       "frames": list(s.frames)} for s in self.steps],
-            "poses": [{"frame": f, "T_cam_model": self.poses[f].tolist(),
-                       "confidence": round(self.confidences.get(f, 0.0), 4)}
-                      for f in sorted(self.poses)],
-            "undetectable": sorted(self.undetectable),
-        }
-
-
-class TrackingLostError(RuntimeError):
-    """Tracking could not be recovered; the partial sequence is attached."""
-
-    def __init__(self, message: str, partial: RecoveredSequence) -> None:
-        super().__init__(message)
-        self.partial = partial
-
-
-def _bbox_px(k: Intrinsics, T: np.ndarray, lo: np.ndarray, hi: np.ndarray
-             ) -> tuple[int, int, int, int] | None:
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                        for z in (lo[2], hi[2])])
-    pc = corners @ T[:3, :3].T + T[:3, 3]
-    if (pc[:, 2] <= 1e-6).any():
-        return None
-    u = k.fx * pc[:, 0] / pc[:, 2] + k.cx
-    v = k.fy * pc[:, 1] / pc[:, 2] + k.cy
-    x0, x1 = int(np.clip(np.floor(u.min()), 0, k.width)), int(np.clip(np.ceil(u.max()), 0, k.width))
-    y0, y1 = int(np.clip(np.floor(v.min()), 0, k.height)), int(np.clip(np.ceil(v.max()), 0,
-                                                                          k.height))
-    if x1 <= x0 or y1 <= y0:
-        return None
-    return x0, y0, x1, y1
-
-
 class SequenceExtractor:
     """Runs the backward pass over frames served by ``frame(i)`` (BGR, working size)."""
 
@@ -191,7 +143,7 @@ class SequenceExtractor:
         self.stats_renderer = PartIndexRenderer(
             ctx, [MeshPart(p.vertices, p.faces, name=p.name) for p in self.rigid.parts],
             self.ks.width, self.ks.height)
-        self.blockers = _grounded_blockers(graph, self.ids,
+        self.blockers = grounded_blockers(graph, self.ids,
                                            [p.vertices for p in self.rigid.parts])
         self.part_bounds = [np.stack([p.vertices.min(0), p.vertices.max(0)])
                             for p in self.rigid.parts]
@@ -449,7 +401,7 @@ class SequenceExtractor:
                 # it) or the held pose explains the frame at least as well as the update
                 in_hand = bool(held_parts & present)
                 holding = (handled >= s.handled_share_hold or (hold_run > 0 and (
-                    in_hand or held >= conf or _hands_near(hands, footprint) > 0.02))) \
+                    in_hand or held >= conf or hands_near(hands, footprint) > 0.02))) \
                     and hold_run < s.hold_max_frames
                 if holding and hold_run == 0:  # the large part(s) being moved
                     held_parts = {q for q, sh in touched_share.items()
@@ -493,7 +445,7 @@ class SequenceExtractor:
             # hands' overlap with every present part's footprint, for ordering inferences
             if hand_px[i]:
                 for pid in present:
-                    box = _bbox_px(self.k, pose, *self.part_bounds[self.index[pid]])
+                    box = bbox_px(self.k, pose, *self.part_bounds[self.index[pid]])
                     if box is not None:
                         x0, y0, x1, y1 = box
                         cover = float(hands[y0:y1, x0:x1].mean())
@@ -571,7 +523,7 @@ class SequenceExtractor:
                     why[pid] += " outline"
                     near_below.add(pid)
                     continue
-                if verdict is Verdict.BELOW and s.hand_clear_px >= 0 and _hand_near_box(
+                if verdict is Verdict.BELOW and s.hand_clear_px >= 0 and hand_near_box(
                         small_hands, box, s.hand_clear_px // s.stats_downscale):
                     # a part leaves in a hand, and what the hand carries past other parts
                     # hides them (a bumper carried across the grille): "gone" counts only
@@ -615,7 +567,7 @@ class SequenceExtractor:
                 if pid not in present:
                     continue
                 if reference[pid]:
-                    at = _onset(history.get(pid, []), at, float(np.median(reference[pid])))
+                    at = removal_onset(history.get(pid, []), at, float(np.median(reference[pid])))
                 hidden = undetectable | colourless
                 inferred = infer_hidden_removals(
                     pid, present, self.blockers, overlap,
@@ -673,7 +625,7 @@ class SequenceExtractor:
             else:
                 rest.append([p])
         events, alone = place_by_fall(events, fall_of)
-        seq = _assemble_steps(events, rest, n_frames, alone)
+        seq = assemble_steps(events, rest, n_frames, alone)
         removal_frames = {p: f + 1 for p, f, _ in events}
         for _, f, inferred in events:
             for group in inferred:
@@ -682,90 +634,6 @@ class SequenceExtractor:
         never_judged = set(self.ids) - seen_big
         return RecoveredSequence(seq, poses, confs, removal_frames, never_judged | colourless,
                                  registrations, hand_px, self.register_s, hand_stats)
-
-
-def _grounded_blockers(graph: AssemblyGraph, ids: list[str], vertices: list[np.ndarray],
-                       up: tuple[float, float, float] = (0.0, 1.0, 0.0)
-                       ) -> dict[str, list[frozenset[str]]]:
-    """Per part, the blocker sets of its candidate directions, without the directions that
-    go down into the table for the parts that stand on it (the graph has no table: to it a
-    chassis is always free downwards, so nothing on top of it would ever have to leave
-    first). +Y is up, as in the planner."""
-    u = np.asarray(up, np.float64)
-    heights = [v @ u for v in vertices]
-    lo = min(float(h.min()) for h in heights)
-    span = max(float(h.max()) for h in heights) - lo
-    out: dict[str, list[frozenset[str]]] = {}
-    for i, pid in enumerate(ids):
-        d = graph.dirs[i]
-        sets = [frozenset(graph.names(b)) for b in d.blockers]
-        if float(heights[i].min()) <= lo + 0.02 * span:
-            keep = [blk for v, blk in zip(d.vectors, sets, strict=True) if float(v @ u) > -0.7]
-            sets = keep or sets
-        out[pid] = sets
-    return out
-
-
-def _hand_near_box(hands: np.ndarray, box: tuple[int, int, int, int], margin_px: int
-                   ) -> bool:
-    """Any hand pixel within ``margin_px``, or the box's own larger side, of the box
-    (y0, y1, x0, x1 inclusive, in the pixels of ``hands``)."""
-    y0, y1, x0, x1 = box
-    m = max(margin_px, y1 - y0 + 1, x1 - x0 + 1)
-    return bool(hands[max(0, y0 - m):y1 + m + 1, max(0, x0 - m):x1 + m + 1].any())
-
-
-def _hands_near(hands: np.ndarray, footprint: np.ndarray, band_px: int = 24) -> float:
-    """Share of the object's neighbourhood (its footprint grown by ``band_px``) under hands,
-    at a quarter of the resolution (a coarse question)."""
-    fp = footprint[::4, ::4].astype(np.uint8)
-    b = max(1, band_px // 4)
-    near = cv2.dilate(fp, np.ones((2 * b + 1, 2 * b + 1), np.uint8)) > 0
-    n = int(np.count_nonzero(near))
-    return float(np.count_nonzero(hands[::4, ::4] & near)) / n if n else 0.0
-
-
-def _onset(history: list[tuple[int, float, float]], at: int, reference: float) -> int:
-    """The frame a detected part began to leave: walking back (towards the frames read
-    before) from the first frame below its removal level ``at`` over the frames whose P(O_k)
-    was already halfway down from the part's reference level. A part lifted slowly (eased
-    off its seat) is below the level only once it has mostly left; its evidence started
-    falling earlier, and that is when the video shows the part leave."""
-    onset = at
-    seen_at = False
-    for frame, p_o, level in reversed(history):  # newest (= smallest frame) first
-        if frame == at:
-            seen_at = True
-            continue
-        if not seen_at or frame < at:
-            continue
-        if p_o >= 0.5 * (reference + level):
-            break
-        onset = frame
-    return onset
-
-
-def _assemble_steps(events: list[tuple[str, int, list[list[str]]]], rest: list[list[str]],
-                    n_frames: int, alone: set[str] | frozenset[str] = frozenset()
-                    ) -> list[RecoveredStep]:
-    """Removal events (backward order) -> assembly steps (forward order) with frame ranges.
-
-    A detected removal at frame f (the last frame without the part) is, forwards, the step
-    that puts the part in place at f + 1; its action spans from just after the previous
-    assembly step was complete up to that frame. Inferred steps come right after it (they
-    were removed just before it in the disassembly), sharing its window's end."""
-    out: list[RecoveredStep] = []
-    for group in rest:
-        out.append(RecoveredStep(tuple(group), (), (0, 0)))
-    prev_end = 0
-    for pid, f, inferred in reversed(events):
-        end = min(f + 1, n_frames - 1)
-        # ``alone``: an inferred part placed by its own evidence's fall (fall_time.py)
-        out.append(RecoveredStep((pid,), (pid,) if pid in alone else (), (prev_end, end)))
-        for group in reversed(inferred):  # disassembly order -> assembly order
-            out.append(RecoveredStep(tuple(group), tuple(group), (prev_end, end)))
-        prev_end = end
-    return out
 
 
 def stderr_progress(label: str) -> Progress:
@@ -790,25 +658,5 @@ def stderr_progress(label: str) -> Progress:
     return report
 
 
-def merge_by_plan(steps: list[RecoveredStep], plan_steps: list[tuple[str, ...]]
-                  ) -> list[RecoveredStep]:
-    """Join neighbouring recovered steps whose parts all belong to one step of the planner.
-
-    The video shows every part leave on its own (a wheel's tyre, then its hub; a shell, then
-    each of its screws), while a tutorial step is what the planner groups: a part with its
-    fasteners, a symmetric pair. The video decides the order; the plan decides which
-    neighbours form one step. Steps are never reordered, only joined."""
-    group_of = {p: i for i, st in enumerate(plan_steps) for p in st}
-    out: list[RecoveredStep] = []
-    for st in steps:
-        groups = {group_of.get(p, -1 - hash(p) % 1000003) for p in st.parts}
-        if out and len(groups) == 1:
-            prev = out[-1]
-            pg = {group_of.get(p, -1 - hash(p) % 1000003) for p in prev.parts}
-            if pg == groups:
-                out[-1] = RecoveredStep(prev.parts + st.parts, prev.inferred + st.inferred,
-                                        (min(prev.frames[0], st.frames[0]),
-                                         max(prev.frames[1], st.frames[1])))
-                continue
-        out.append(st)
-    return out
+__all__ = ["RecoveredSequence", "RecoveredStep", "SequenceExtractor", "SequenceSettings",
+           "TrackingLostError", "merge_by_plan", "stderr_progress"]

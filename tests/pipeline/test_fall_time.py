@@ -55,11 +55,11 @@ def test_a_part_that_fell_after_the_removal_needing_it_gone_stays_just_before_it
 
 
 def test_parts_placed_alone_are_still_reported_as_inferred() -> None:
-    from extractor.pipeline.sequence import _assemble_steps
+    from extractor.pipeline.recovered import assemble_steps
 
     out, alone = place_by_fall([("grille", 1721, []), ("shell", 1458, [["head"]])],
                                {"head": 1800})
-    steps = _assemble_steps(out, [], 3000, alone)  # assembly order: shell, grille, head
+    steps = assemble_steps(out, [], 3000, alone)  # assembly order: shell, grille, head
     assert [(s.parts, s.inferred) for s in steps] == [
         (("shell",), ()), (("grille",), ()), (("head",), ("head",))]
 

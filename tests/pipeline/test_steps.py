@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from extractor.pipeline.evaluate import kendall_tau
-from extractor.pipeline.sequence import RecoveredStep, _assemble_steps, merge_by_plan
+from extractor.pipeline.recovered import RecoveredStep, assemble_steps, merge_by_plan
 
 
 def test_neighbours_of_one_plan_step_are_joined_in_order() -> None:
@@ -30,7 +30,7 @@ def test_parts_of_one_plan_step_apart_in_the_video_stay_apart() -> None:
 def test_removals_become_forward_steps_with_inferred_parts_after() -> None:
     # backward pass: block removed at frame 140 (the pin inferred just before it), cube at 93
     events = [("block", 140, [["pin"]]), ("cube", 93, [])]
-    steps = _assemble_steps(events, [["base"]], 258)
+    steps = assemble_steps(events, [["base"]], 258)
     assert [s.parts for s in steps] == [("base",), ("cube",), ("block",), ("pin",)]
     assert steps[3].inferred == ("pin",)
     assert steps[1].frames == (0, 94) and steps[2].frames == (94, 141)
@@ -42,14 +42,14 @@ def test_kendall_tau_counts_swaps() -> None:
 
 
 def test_parts_never_seen_leaving_come_first_one_step_per_group() -> None:
-    steps = _assemble_steps([("cube", 93, [])], [["base"], ["axle_a", "axle_b"]], 258)
+    steps = assemble_steps([("cube", 93, [])], [["base"], ["axle_a", "axle_b"]], 258)
     assert [s.parts for s in steps] == [("base",), ("axle_a", "axle_b"), ("cube",)]
 
 
 def test_parts_on_the_table_cannot_leave_downwards(gl, tmp_path) -> None:
     from extractor.geometry.graph import build_graph
     from extractor.geometry.model import load_model
-    from extractor.pipeline.sequence import _grounded_blockers
+    from extractor.pipeline.regions import grounded_blockers
     from tests.pipeline.synth_small import make_small_model
 
     model = load_model(make_small_model(tmp_path / "small.glb"))
@@ -57,7 +57,7 @@ def test_parts_on_the_table_cannot_leave_downwards(gl, tmp_path) -> None:
     ids = list(model.ids)
     plain = {pid: [frozenset(graph.names(b)) for b in graph.dirs[i].blockers]
              for i, pid in enumerate(ids)}
-    grounded = _grounded_blockers(graph, ids, [p.mesh.vertices for p in model.parts])
+    grounded = grounded_blockers(graph, ids, [p.mesh.vertices for p in model.parts])
     base = ids.index("base")
     vectors = graph.dirs[base].vectors
     down = [k for k, v in enumerate(vectors) if v[1] < -0.7]

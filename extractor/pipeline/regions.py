@@ -1,0 +1,68 @@
+"""Where things are for the backward pass: a part's box in the image, hands near a box or
+the object, and which directions a part standing on the table cannot leave by."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from extractor.geometry.graph import AssemblyGraph
+from extractor.vision.camera import Intrinsics
+
+
+def bbox_px(k: Intrinsics, T: np.ndarray, lo: np.ndarray, hi: np.ndarray
+             ) -> tuple[int, int, int, int] | None:
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                        for z in (lo[2], hi[2])])
+    pc = corners @ T[:3, :3].T + T[:3, 3]
+    if (pc[:, 2] <= 1e-6).any():
+        return None
+    u = k.fx * pc[:, 0] / pc[:, 2] + k.cx
+    v = k.fy * pc[:, 1] / pc[:, 2] + k.cy
+    x0, x1 = int(np.clip(np.floor(u.min()), 0, k.width)), int(np.clip(np.ceil(u.max()), 0, k.width))
+    y0, y1 = int(np.clip(np.floor(v.min()), 0, k.height)), int(np.clip(np.ceil(v.max()), 0,
+                                                                          k.height))
+    if x1 <= x0 or y1 <= y0:
+        return None
+    return x0, y0, x1, y1
+
+
+def hand_near_box(hands: np.ndarray, box: tuple[int, int, int, int], margin_px: int
+                   ) -> bool:
+    """Any hand pixel within ``margin_px``, or the box's own larger side, of the box
+    (y0, y1, x0, x1 inclusive, in the pixels of ``hands``)."""
+    y0, y1, x0, x1 = box
+    m = max(margin_px, y1 - y0 + 1, x1 - x0 + 1)
+    return bool(hands[max(0, y0 - m):y1 + m + 1, max(0, x0 - m):x1 + m + 1].any())
+
+
+def hands_near(hands: np.ndarray, footprint: np.ndarray, band_px: int = 24) -> float:
+    """Share of the object's neighbourhood (its footprint grown by ``band_px``) under hands,
+    at a quarter of the resolution (a coarse question)."""
+    fp = footprint[::4, ::4].astype(np.uint8)
+    b = max(1, band_px // 4)
+    near = cv2.dilate(fp, np.ones((2 * b + 1, 2 * b + 1), np.uint8)) > 0
+    n = int(np.count_nonzero(near))
+    return float(np.count_nonzero(hands[::4, ::4] & near)) / n if n else 0.0
+
+
+def grounded_blockers(graph: AssemblyGraph, ids: list[str], vertices: list[np.ndarray],
+                       up: tuple[float, float, float] = (0.0, 1.0, 0.0)
+                       ) -> dict[str, list[frozenset[str]]]:
+    """Per part, the blocker sets of its candidate directions, without the directions that
+    go down into the table for the parts that stand on it (the graph has no table: to it a
+    chassis is always free downwards, so nothing on top of it would ever have to leave
+    first). +Y is up, as in the planner."""
+    u = np.asarray(up, np.float64)
+    heights = [v @ u for v in vertices]
+    lo = min(float(h.min()) for h in heights)
+    span = max(float(h.max()) for h in heights) - lo
+    out: dict[str, list[frozenset[str]]] = {}
+    for i, pid in enumerate(ids):
+        d = graph.dirs[i]
+        sets = [frozenset(graph.names(b)) for b in d.blockers]
+        if float(heights[i].min()) <= lo + 0.02 * span:
+            keep = [blk for v, blk in zip(d.vectors, sets, strict=True) if float(v @ u) > -0.7]
+            sets = keep or sets
+        out[pid] = sets
+    return out

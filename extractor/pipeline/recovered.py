@@ -71,17 +71,22 @@ def removal_onset(history: list[tuple[int, float, float]], at: int, reference: f
 
 
 def assemble_steps(events: list[tuple[str, int, list[list[str]]]], rest: list[list[str]],
-                    n_frames: int, alone: set[str] | frozenset[str] = frozenset()
-                    ) -> list[RecoveredStep]:
+                   n_frames: int, alone: set[str] | frozenset[str] = frozenset(),
+                   order: dict[str, int] | None = None) -> list[RecoveredStep]:
     """Removal events (backward order) -> assembly steps (forward order) with frame ranges.
 
     A detected removal at frame f (the last frame without the part) is, forwards, the step
     that puts the part in place at f + 1; its action spans from just after the previous
     assembly step was complete up to that frame. Inferred steps come right after it (they
-    were removed just before it in the disassembly), sharing its window's end."""
+    were removed just before it in the disassembly), sharing its window's end.
+
+    ``rest``: groups never seen leaving (still there at the first frame). Without ``order``
+    they come first (placed before the video began). With it (each part's position in the
+    author's or the planner's steps), each group goes where those steps put it among what was
+    seen: before the first seen step that comes after it there (a steering wheel whose
+    colours never changed when it went goes after the seats, not before the chassis), with
+    that step's frames; a group with nothing after it goes last."""
     out: list[RecoveredStep] = []
-    for group in rest:
-        out.append(RecoveredStep(tuple(group), (), (0, 0)))
     prev_end = 0
     for pid, f, inferred in reversed(events):
         end = min(f + 1, n_frames - 1)
@@ -90,6 +95,15 @@ def assemble_steps(events: list[tuple[str, int, list[list[str]]]], rest: list[li
         for group in reversed(inferred):  # disassembly order -> assembly order
             out.append(RecoveredStep(tuple(group), tuple(group), (prev_end, end)))
         prev_end = end
+    if order is None:
+        return [RecoveredStep(tuple(g), (), (0, 0)) for g in rest] + out
+    unknown = len(order)
+    for group in rest:
+        k = min(order.get(p, unknown) for p in group)
+        at = next((j for j, st in enumerate(out)
+                   if min(order.get(p, unknown) for p in st.parts) > k), len(out))
+        frames = out[at].frames if at < len(out) else (prev_end, n_frames - 1)
+        out.insert(at, RecoveredStep(tuple(group), (), (0, 0) if at == 0 else frames))
     return out
 
 

@@ -615,8 +615,8 @@ class SequenceExtractor:
         for f in range(min(poses) - 1, -1, -1):
             poses[f], confs[f] = poses[f + 1].copy(), 0.0
         # Whatever is still there at the first frame was placed before the video began (or
-        # was never seen leaving): the video says nothing of its order, so the steps (the
-        # author's, else the planner's) give it, earliest first, one step per step group.
+        # was never seen leaving): the video says nothing of when, so the steps (the
+        # author's, else the planner's) place it among what was seen, one step per group.
         order = {p: i for i, g in enumerate(self.step_groups) for p in g}
         rest: list[list[str]] = []
         for p in sorted(present, key=lambda q: (order.get(q, len(order)), self.ids.index(q))):
@@ -625,7 +625,7 @@ class SequenceExtractor:
             else:
                 rest.append([p])
         events, alone = place_by_fall(events, fall_of)
-        seq = assemble_steps(events, rest, n_frames, alone)
+        seq = assemble_steps(events, rest, n_frames, alone, order if order else None)
         removal_frames = {p: f + 1 for p, f, _ in events}
         for _, f, inferred in events:
             for group in inferred:

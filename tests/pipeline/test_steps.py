@@ -46,6 +46,24 @@ def test_parts_never_seen_leaving_come_first_one_step_per_group() -> None:
     assert [s.parts for s in steps] == [("base",), ("axle_a", "axle_b"), ("cube",)]
 
 
+def test_parts_never_seen_leaving_go_where_the_authors_steps_put_them() -> None:
+    # seen leaving (backwards): the shell at 900, the seats at 500, the chassis at 60; the
+    # steering wheel (colours unchanged when it went) and a base placed before the video
+    # began were never seen leaving
+    order = {"base": 0, "chassis": 1, "seats": 2, "wheel": 3, "shell": 4, "spoiler": 5}
+    events = [("shell", 900, []), ("seats", 500, []), ("chassis", 60, [])]
+    steps = assemble_steps(events, [["base"], ["wheel"], ["spoiler"]], 1000, order=order)
+    assert [s.parts for s in steps] == [("base",), ("chassis",), ("seats",), ("wheel",),
+                                        ("shell",), ("spoiler",)]
+    by = {s.parts[0]: s for s in steps}
+    assert by["base"].frames == (0, 0)  # before the video began
+    assert by["wheel"].frames == by["shell"].frames  # in the window it must have gone in
+    assert by["spoiler"].frames[1] == 999
+    assert all(not s.inferred for s in steps)
+    # without the steps' order they come first, as before
+    assert assemble_steps(events, [["wheel"]], 1000)[0].parts == ("wheel",)
+
+
 def test_parts_on_the_table_cannot_leave_downwards(gl, tmp_path) -> None:
     from extractor.geometry.graph import build_graph
     from extractor.geometry.model import load_model

@@ -9,22 +9,26 @@ import numpy as np
 from extractor.geometry.graph import AssemblyGraph
 from extractor.vision.camera import Intrinsics
 
+_CORNERS = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], bool)
 
-def bbox_px(k: Intrinsics, T: np.ndarray, lo: np.ndarray, hi: np.ndarray
-             ) -> tuple[int, int, int, int] | None:
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                        for z in (lo[2], hi[2])])
+
+def bboxes_px(k: Intrinsics, T: np.ndarray, lo: np.ndarray, hi: np.ndarray
+              ) -> list[tuple[int, int, int, int] | None]:
+    """Image boxes (x0, y0, x1, y1, exclusive ends, clipped to the image) of the 3D boxes
+    ``lo``, ``hi`` (P, 3) at pose T, all in one projection; None for a box that reaches
+    behind the camera or lies outside the image."""
+    corners = np.where(_CORNERS[None], hi[:, None, :], lo[:, None, :])  # (P, 8, 3)
     pc = corners @ T[:3, :3].T + T[:3, 3]
-    if (pc[:, 2] <= 1e-6).any():
-        return None
-    u = k.fx * pc[:, 0] / pc[:, 2] + k.cx
-    v = k.fy * pc[:, 1] / pc[:, 2] + k.cy
-    x0, x1 = int(np.clip(np.floor(u.min()), 0, k.width)), int(np.clip(np.ceil(u.max()), 0, k.width))
-    y0, y1 = int(np.clip(np.floor(v.min()), 0, k.height)), int(np.clip(np.ceil(v.max()), 0,
-                                                                          k.height))
-    if x1 <= x0 or y1 <= y0:
-        return None
-    return x0, y0, x1, y1
+    bad = (pc[..., 2] <= 1e-6).any(axis=1)
+    z = np.where(pc[..., 2] > 1e-6, pc[..., 2], 1.0)
+    u = k.fx * pc[..., 0] / z + k.cx
+    v = k.fy * pc[..., 1] / z + k.cy
+    x0 = np.clip(np.floor(u.min(axis=1)), 0, k.width).astype(int)
+    x1 = np.clip(np.ceil(u.max(axis=1)), 0, k.width).astype(int)
+    y0 = np.clip(np.floor(v.min(axis=1)), 0, k.height).astype(int)
+    y1 = np.clip(np.ceil(v.max(axis=1)), 0, k.height).astype(int)
+    return [None if bad[j] or x1[j] <= x0[j] or y1[j] <= y0[j]
+            else (int(x0[j]), int(y0[j]), int(x1[j]), int(y1[j])) for j in range(len(lo))]
 
 
 def hand_near_box(hands: np.ndarray, box: tuple[int, int, int, int], margin_px: int

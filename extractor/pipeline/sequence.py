@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import moderngl
 import numpy as np
+from scipy import ndimage
 
 from extractor.geometry.graph import AssemblyGraph
 from extractor.geometry.model import AssemblyModel
@@ -45,7 +46,7 @@ from extractor.pipeline.recovered import (
     merge_by_plan,
     removal_onset,
 )
-from extractor.pipeline.regions import bbox_px, grounded_blockers, hand_near_box, hands_near
+from extractor.pipeline.regions import bboxes_px, grounded_blockers, hand_near_box, hands_near
 from extractor.pipeline.register import FirstPose, register_first
 from extractor.render.renderer import Light, MeshPart, PartRenderer
 from extractor.vision.camera import Intrinsics
@@ -145,8 +146,9 @@ class SequenceExtractor:
             self.ks.width, self.ks.height)
         self.blockers = grounded_blockers(graph, self.ids,
                                            [p.vertices for p in self.rigid.parts])
-        self.part_bounds = [np.stack([p.vertices.min(0), p.vertices.max(0)])
-                            for p in self.rigid.parts]
+        # each part's 3D box, for the boxes the hands cover
+        self.part_lo = np.stack([p.vertices.min(0) for p in self.rigid.parts])
+        self.part_hi = np.stack([p.vertices.max(0) for p in self.rigid.parts])
         self.colours = PartColourModels(len(self.ids), self.settings.tracker.hist_bits)
         self.masks = GLMaskRenderer(ctx, self.rigid)
         self.tracker = RegionTracker(k, self.settings.tracker, self.masks)
@@ -248,10 +250,11 @@ class SequenceExtractor:
         need = rs.min_footprint_px / self.settings.stats_downscale
         need_px = rs.min_footprint_fill * need * need
         out: dict[int, tuple[int, bool, bool, float, float, tuple[int, int, int, int]]] = {}
+        # every part's bounding box in one pass (label p + 1 is part p; -1 = nothing)
+        slices = ndimage.find_objects(part_index.astype(np.int32) + 1, max_label=n_parts)
         for p in np.flatnonzero(count):
-            sel = idx == p
-            py, px = ys[sel], xs[sel]
-            box = (int(py.min()), int(py.max()), int(px.min()), int(px.max()))
+            sy, sx = slices[p]
+            box = (int(sy.start), int(sy.stop) - 1, int(sx.start), int(sx.stop) - 1)
             big = bool(box[1] - box[0] + 1 >= need and box[3] - box[2] + 1 >= need)
             share = float(hand_n[p] / count[p])
             conf = float(diff_sum[p] / free_n[p]) if free_n[p] > 0 else 0.0
@@ -444,8 +447,10 @@ class SequenceExtractor:
             stats = self._part_stats(part_index, bins, small_hands)
             # hands' overlap with every present part's footprint, for ordering inferences
             if hand_px[i]:
-                for pid in present:
-                    box = bbox_px(self.k, pose, *self.part_bounds[self.index[pid]])
+                pids = list(present)
+                sel = [self.index[p] for p in pids]
+                for pid, box in zip(pids, bboxes_px(self.k, pose, self.part_lo[sel],
+                                                    self.part_hi[sel]), strict=True):
                     if box is not None:
                         x0, y0, x1, y1 = box
                         cover = float(hands[y0:y1, x0:x1].mean())

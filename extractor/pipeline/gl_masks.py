@@ -27,7 +27,7 @@ import numpy as np
 
 from extractor.render.projection import IntrinsicsLike, opengl_projection
 from extractor.render.renderer import MeshPart as RenderPart
-from extractor.render.renderer import RenderOutput
+from extractor.render.renderer import RenderOutput, part_poses
 from extractor.vision.camera import Intrinsics
 from extractor.vision.silhouette import RigidModel, render_mask
 
@@ -250,16 +250,8 @@ class PartIndexRenderer:
              light: object = None, near_m: float = 0.01, far_m: float = 100.0,
              clear: bool = True) -> None:
         """As ``PartRenderer.draw`` (``light`` is ignored: there is no colour)."""
-        if (k.width, k.height) != (self.width, self.height):
-            raise ValueError(f"intrinsics are {k.width}x{k.height}, renderer is "
-                             f"{self.width}x{self.height}")
-        T = np.asarray(T_cam_part, np.float64)
-        if T.shape == (4, 4):
-            T = T[None] if T_part_offsets is None else T @ np.asarray(T_part_offsets)
-            if T.shape[0] == 1:
-                T = np.repeat(T, self.n_parts, axis=0)
-        if T.shape != (self.n_parts, 4, 4):
-            raise ValueError(f"expected {self.n_parts} poses, got array of shape {T.shape}")
+        T = part_poses(k, (self.width, self.height), self.n_parts, T_cam_part,
+                       T_part_offsets)
         self._table[:] = T[:, 0:3, :]
         self.table_tex.write(self._table.tobytes())
         shown = np.ones(self.n_parts, bool) if visible is None else np.asarray(visible, bool)

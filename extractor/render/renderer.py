@@ -148,6 +148,24 @@ def uniform(prog: moderngl.Program, name: str) -> moderngl.Uniform:
     return member
 
 
+def part_poses(k: IntrinsicsLike, size: tuple[int, int], n_parts: int,
+               T_cam_part: np.ndarray, T_part_offsets: np.ndarray | None = None) -> np.ndarray:
+    """The (P, 4, 4) camera-from-part poses a ``draw`` call asks for: ``T_cam_part`` as
+    (P, 4, 4), or one (4, 4) camera-from-model pose combined with ``T_part_offsets`` (P, 4,
+    4) model-from-part (identity if None). Checks that ``k`` is the renderer's ``size``."""
+    if (k.width, k.height) != tuple(size):
+        raise ValueError(f"intrinsics are {k.width}x{k.height}, renderer is "
+                         f"{size[0]}x{size[1]}")
+    T = np.asarray(T_cam_part, np.float64)
+    if T.shape == (4, 4):
+        T = T[None] if T_part_offsets is None else T @ np.asarray(T_part_offsets)
+        if T.shape[0] == 1:
+            T = np.repeat(T, n_parts, axis=0)
+    if T.shape != (n_parts, 4, 4):
+        raise ValueError(f"expected {n_parts} poses, got array of shape {T.shape}")
+    return T
+
+
 class PartRenderer:
     """Renders ``parts`` at ``width`` x ``height`` into an offscreen MRT framebuffer."""
 
@@ -255,16 +273,8 @@ class PartRenderer:
         ``T_cam_part``: (P, 4, 4) camera-from-part poses, or one (4, 4) camera-from-model
         pose combined with ``T_part_offsets`` (P, 4, 4) model-from-part (identity if None).
         """
-        if (k.width, k.height) != (self.width, self.height):
-            raise ValueError(f"intrinsics are {k.width}x{k.height}, renderer is "
-                             f"{self.width}x{self.height}")
-        T = np.asarray(T_cam_part, np.float64)
-        if T.shape == (4, 4):
-            T = T[None] if T_part_offsets is None else T @ np.asarray(T_part_offsets)
-            if T.shape[0] == 1:
-                T = np.repeat(T, self.n_parts, axis=0)
-        if T.shape != (self.n_parts, 4, 4):
-            raise ValueError(f"expected {self.n_parts} poses, got array of shape {T.shape}")
+        T = part_poses(k, (self.width, self.height), self.n_parts, T_cam_part,
+                       T_part_offsets)
         self._table[:, 0:3, :] = T[:, 0:3, :]
         self._table[:, 4, 0] = 1.0 if visible is None else np.asarray(visible, bool)
         self.table_tex.write(self._table.tobytes())

@@ -462,7 +462,7 @@ class SequenceExtractor:
             why: dict[str, str] = {}  # for self.trace: why each part was or was not judged
             tracing = self.trace is not None
             touched_now: set[str] = set()
-            near_below: set[str] = set()
+            below_uncounted: set[str] = set()  # look gone, not counted (hands near, outline)
             for pid in sorted(present):
                 st = stats.get(self.index[pid])
                 if st is None:
@@ -472,7 +472,10 @@ class SequenceExtractor:
                     continue
                 n_px, big, solid, share, p_o, box = st
                 if (1.0 - share) * n_px >= 4:  # a clock for inferred parts (fall_time.py)
-                    evidence.setdefault(pid, []).append((i, p_o))
+                    ev = evidence.setdefault(pid, [])
+                    ev.append((i, p_o))
+                    if len(ev) > 4000:  # bounded: its early level and the last ~2 minutes
+                        del ev[50:1050]
                 why[pid] = f"{p_o:+.2f} px{n_px} hand{share:.2f}" if tracing else ""
                 if big:
                     seen_big.add(pid)
@@ -526,7 +529,7 @@ class SequenceExtractor:
                     del hist[:32]
                 if verdict is Verdict.BELOW and pid in outline_present:
                     why[pid] += " outline"
-                    near_below.add(pid)
+                    below_uncounted.add(pid)
                     continue
                 if verdict is Verdict.BELOW and s.hand_clear_px >= 0 and hand_near_box(
                         small_hands, box, s.hand_clear_px // s.stats_downscale):
@@ -535,11 +538,11 @@ class SequenceExtractor:
                     # once the hands are clear of the part; the onset is still found in
                     # the history, and the part stays a suspect for the hypotheses
                     why[pid] += " near"
-                    near_below.add(pid)
+                    below_uncounted.add(pid)
                     continue
                 observations[pid] = PartObservation(verdict, p_o, n_px, share)
             suspects = {p for p, o in observations.items() if o.verdict is Verdict.BELOW} | \
-                near_below
+                below_uncounted
             touched = touched_now & free  # only a removable part can be moving away
             total_px = sum(st[0] for st in stats.values())
             touched_share = {p: stats[self.index[p]][0] / total_px for p in touched} \

@@ -36,8 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(auto, the default)")
     parser.add_argument("--camera", choices=CAMERAS, default="drift",
                         help="drift: one framing with a hand-held camera's slow drift; "
-                             "follow: the camera turns between steps to show each part's seat, "
-                             "as an author filming a tutorial would (default drift)")
+                             "follow: the camera turns between steps to show each part's seat "
+                             "and the hand reaches in from that side, as an author filming a "
+                             "tutorial would (default drift)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -34,7 +34,9 @@ class Circle:
 
 def enclosing_circle(mask: np.ndarray) -> Circle | None:
     """Minimal enclosing circle of every contour of a boolean mask (None when empty)."""
-    m = np.ascontiguousarray(mask, dtype=np.uint8)
+    # a C-contiguous boolean mask is already 0/1 bytes: view it instead of copying it
+    m = (mask.view(np.uint8) if mask.dtype == np.bool_ and mask.flags.c_contiguous
+         else np.ascontiguousarray(mask, dtype=np.uint8))
     contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     if not contours:
         return None

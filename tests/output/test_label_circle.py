@@ -29,6 +29,20 @@ def test_enclosing_circle_of_a_disc() -> None:
     assert enclosing_circle(np.zeros((10, 10), bool)) is None
 
 
+def test_enclosing_circle_same_for_every_mask_layout() -> None:
+    """A contiguous boolean mask is read in place (no copy); strided, transposed and 0/1
+    integer masks are converted: all give the same circle."""
+    m = _disc((200, 300), 120, 80, 30) | _disc((200, 300), 200, 150, 12)
+    want = enclosing_circle(m.astype(np.uint8))
+    assert want is not None
+    wide = np.zeros((200, 600), bool)
+    wide[:, ::2] = m  # a strided view of the same pixels
+    for mask in (m, m.copy(order="F"), wide[:, ::2], m.astype(np.int32)):
+        assert enclosing_circle(mask) == want
+    t = enclosing_circle(m.T)  # transposed view: the mirrored circle
+    assert t is not None and (t.cx, t.cy, t.r) == pytest.approx((want.cy, want.cx, want.r))
+
+
 def test_two_hands_merge_into_one_circle() -> None:
     both = _disc((200, 400), 100, 100, 20) | _disc((200, 400), 300, 100, 20)
     c = enclosing_circle(both)

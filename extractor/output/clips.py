@@ -57,15 +57,18 @@ def cut_label_clip(frames: Sequence[int], part_mask: Callable[[int], np.ndarray]
                    read_frame: Callable[[int], np.ndarray], out_path: Path, fps: float,
                    out_px: int = 256, window: int = 15, min_hand_px: int = 50,
                    max_frames: int = 450, keep_share: float = 0.97,
-                   hand_stats: Callable[[int], tuple[int, Circle | None]] | None = None
-                   ) -> LabelClip | None:
+                   hand_stats: Callable[[int], tuple[int, Circle | None]] | None = None,
+                   frames_bgr: bool = False) -> LabelClip | None:
     """The label of one step; None when the part is never in view.
 
     ``part_mask(i)``/``hand_mask(i)``: boolean masks of source frame ``i`` (hand mask includes
     tools); ``read_frame(i)``: its RGB image. ``hand_stats(i)``, when given, replaces
     ``hand_mask``: the ``mask_stats`` of frame ``i``'s hand mask, kept from an earlier pass
     (segmenting the hands again was half the label time). Frames beyond ``max_frames`` are
-    subsampled so a long step makes a watchable, bounded clip.
+    subsampled so a long step makes a watchable, bounded clip. ``frames_bgr``: ``read_frame``
+    gives BGR images (as decoded, e.g. a FrameStore's own frames): they are cropped as they
+    are, sparing a colour conversion of every frame and of every crop (the crop resamples each
+    channel alone, so the clip is the same, bit for bit).
     """
     if hand_stats is None and hand_mask is None:
         raise ValueError("cut_label_clip needs hand_mask or hand_stats")
@@ -123,7 +126,7 @@ def cut_label_clip(frames: Sequence[int], part_mask: Callable[[int], np.ndarray]
     try:
         for i, c in zip(frames_used, circles, strict=True):
             crop = crop_circle(read_frame(i), c, out_px)
-            writer.write(cv2.cvtColor(crop, cv2.COLOR_RGB2BGR))
+            writer.write(crop if frames_bgr else cv2.cvtColor(crop, cv2.COLOR_RGB2BGR))
     finally:
         writer.release()
     return LabelClip(out_path, tuple(frames_used), tuple(circles), tuple(part_c), tuple(hand_c))

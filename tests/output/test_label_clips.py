@@ -81,3 +81,15 @@ def test_kept_hand_stats_give_the_same_label_as_the_masks(tmp_path: Path) -> Non
     assert (a.frames, a.circles, a.hand_circles) == (b.frames, b.circles, b.hand_circles)
     assert a.path.read_bytes() == b.path.read_bytes()
     assert mask_stats(np.zeros((H, W), bool)) == (0, None)
+
+
+def test_bgr_frames_give_the_same_clip(tmp_path: Path) -> None:
+    """Frames read as BGR (a frame store's own) and cropped as they are make the clip that
+    RGB frames make: every channel is resampled alone."""
+    a = cut_label_clip(range(N), _part, _hand, _frame, tmp_path / "a.mp4", fps=30, out_px=96)
+    b = cut_label_clip(range(N), _part, _hand,
+                       lambda i: np.ascontiguousarray(_frame(i)[:, :, ::-1]),
+                       tmp_path / "b.mp4", fps=30, out_px=96, frames_bgr=True)
+    assert a is not None and b is not None
+    assert (a.frames, a.circles) == (b.frames, b.circles)
+    assert a.path.read_bytes() == b.path.read_bytes()

@@ -36,6 +36,7 @@ from extractor.output.package import (
 from extractor.output.texture import TextureBaker, UnwrappedPart, unwrap_part
 from extractor.pipeline.animation import main_motion, step_animations
 from extractor.pipeline.colours import part_colours
+from extractor.pipeline.gl_masks import PartIndexRenderer
 from extractor.pipeline.hands import VideoHands, default_hand_segmenter
 from extractor.pipeline.sequence import (
     RecoveredSequence,
@@ -110,8 +111,12 @@ class _PoseRenderer:
     def __init__(self, ctx: moderngl.Context, model: AssemblyModel, k: Intrinsics) -> None:
         self.ids = list(model.ids)
         self.k = k
-        self.r = PartRenderer(ctx, [MeshPart(np.asarray(p.mesh.vertices), np.asarray(p.mesh.faces),
-                                             name=p.id) for p in model.parts], k.width, k.height)
+        meshes = [MeshPart(np.asarray(p.mesh.vertices), np.asarray(p.mesh.faces), name=p.id)
+                  for p in model.parts]
+        self.r = PartRenderer(ctx, meshes, k.width, k.height)
+        # the labels read only the part index: the same pixels at about a third of the time
+        # on llvmpipe (gl_masks.PartIndexRenderer)
+        self.index_r = PartIndexRenderer(ctx, meshes, k.width, k.height)
 
     def render(self, pose: np.ndarray, visible: set[str]) -> tuple[np.ndarray, np.ndarray]:
         self.r.draw(self.k, pose, visible=np.array([p in visible for p in self.ids]),
@@ -120,8 +125,16 @@ class _PoseRenderer:
         assert out.part_index is not None and out.depth_m is not None
         return out.part_index, out.depth_m
 
+    def index(self, pose: np.ndarray, visible: set[str]) -> np.ndarray:
+        """The part index image alone (-1 where nothing is drawn)."""
+        self.index_r.draw(self.k, pose, visible=np.array([p in visible for p in self.ids]))
+        out = self.index_r.read()
+        assert out.part_index is not None
+        return out.part_index
+
     def release(self) -> None:
         self.r.release()
+        self.index_r.release()
 
 
 def _placed_at(seq: RecoveredSequence) -> dict[str, int]:
@@ -290,15 +303,14 @@ def _outputs(model: AssemblyModel, graph: AssemblyGraph, plan: Plan, seq: Recove
                         bits = np.unpackbits(packed.pop(f), count=k.width * k.height)
                         m = bits.reshape(k.height, k.width).astype(bool)
                     else:
-                        m = np.isin(renderer.render(seq.poses[f], before)[0], ids)
+                        m = np.isin(renderer.index(seq.poses[f], before), ids)
                     if not m.any():  # hidden behind earlier parts: show where it goes
-                        idx, _ = renderer.render(seq.poses[f], set(s.parts))
-                        m = idx >= 0
+                        m = renderer.index(seq.poses[f], set(s.parts)) >= 0
                     return m
 
                 def hand_mask(f: int, ids=ids, packed=packed, before=before) -> np.ndarray:
                     # one render per frame serves the hands' footprint and the part mask
-                    idx = renderer.render(seq.poses[f], before)[0]
+                    idx = renderer.index(seq.poses[f], before)
                     packed[f] = np.packbits(np.isin(idx, ids))
                     return hands(store[f], idx >= 0)
 
@@ -307,9 +319,9 @@ def _outputs(model: AssemblyModel, graph: AssemblyGraph, plan: Plan, seq: Recove
                 known = all(f in seq.hand_stats for f in frames)
                 clip = cut_label_clip(
                     frames, part_mask, hand_mask,
-                    lambda f: cv2.cvtColor(store[f], cv2.COLOR_BGR2RGB),
+                    store.__getitem__,  # BGR frames, cropped as they are
                     tmp / f"step{n + 1:02d}.mp4", info.fps, opts.label_px,
-                    hand_stats=seq.hand_stats.__getitem__ if known else None)
+                    hand_stats=seq.hand_stats.__getitem__ if known else None, frames_bgr=True)
                 if clip is not None:
                     mid = clip.frames[len(clip.frames) // 2]
                     label = LabelOutput(clip, info.fps, info.width / info.work_width,

@@ -25,7 +25,6 @@ class RecoveredSequence:
     removal_frames: dict[str, int]  # part -> frame (forward) at which it is in place
     undetectable: set[str]
     registrations: int = 1
-    hand_pixels: dict[int, int] = field(default_factory=dict)
     register_s: float = 0.0  # time in (re-)registration and hand-model fits, of the pass
     # per tracked frame: hand-and-tool pixel count and enclosing circle (labels.mask_stats),
     # so the labels do not segment the hands of every frame again

@@ -184,7 +184,7 @@ def _texture_views(seq: RecoveredSequence, n_views: int, t_track: float) -> list
     if len(good) < n_views:
         good = sorted(seq.confidences, key=lambda f: -seq.confidences[f])[:max(n_views, 1)]
         good.sort()
-    clean = [f for f in good if seq.hand_pixels.get(f, 0) == 0]
+    clean = [f for f in good if seq.hand_stats.get(f, (0, None))[0] == 0]
     pool = clean if len(clean) >= n_views else good
     if not pool:
         return []

@@ -303,7 +303,6 @@ class SequenceExtractor:
                                     f"assembled)") from None
         poses: dict[int, np.ndarray] = {last: pose}
         confs: dict[int, float] = {}
-        hand_px: dict[int, int] = {}
         hand_stats: dict[int, tuple[int, Circle | None]] = {}
         # hands: fitted on frames near the end with the registered footprint, then refitted
         # from the tracked poses as the pass goes on
@@ -346,7 +345,6 @@ class SequenceExtractor:
                 self._fit_hands(frame, pick, poses, present)
             hands = self._segment_hands(img, footprint)
             hand_stats[i] = mask_stats(hands)  # the labels' action mask and hand circle
-            hand_px[i] = hand_stats[i][0]
             full = self._model_of(frozenset(present))
             # what holds parts back: the parts that can be judged (a small or hidden part
             # would be seen leaving only through the graph); free: what could leave now,
@@ -446,7 +444,7 @@ class SequenceExtractor:
                                     small_hands)
             stats = self._part_stats(part_index, bins, small_hands)
             # hands' overlap with every present part's footprint, for ordering inferences
-            if hand_px[i]:
+            if hand_stats[i][0]:
                 pids = list(present)
                 sel = [self.index[p] for p in pids]
                 for pid, box in zip(pids, bboxes_px(self.k, pose, self.part_lo[sel],
@@ -641,7 +639,7 @@ class SequenceExtractor:
                     removal_frames.setdefault(q, f + 1)
         never_judged = set(self.ids) - seen_big
         return RecoveredSequence(seq, poses, confs, removal_frames, never_judged | colourless,
-                                 registrations, hand_px, self.register_s, hand_stats)
+                                 registrations, self.register_s, hand_stats)
 
 
 def stderr_progress(label: str) -> Progress:

@@ -172,14 +172,13 @@ def _step_state(st: StepTiming, j: int, script: Script, k: CameraIntrinsics
     r = st.removal
     d = np.asarray(r.direction)
     T_in = script.camera_pose(st.reach0)
-    T_out = script.camera_pose(st.end)
-    dist = script.shot_at(st.reach0).distance_m
-    if script.camera_keys:
+    if script.arm == "side":
         shoulder, entry, exit_ = _near_side_arm(st, script, T_in)
     else:
+        dist = script.shot_at(st.reach0).distance_m
         shoulder = _cam_point_to_world(T_in, np.array([0.30, 0.30, 0.05]))
         entry = _offscreen_point(T_in, k, 0.6 * dist)
-        exit_ = _offscreen_point(T_out, k, 0.6 * dist)
+        exit_ = _offscreen_point(script.camera_pose(st.end), k, 0.6 * dist)
     g0 = st.grasp_w
     zero = np.zeros(3)
     if j < st.grip0:

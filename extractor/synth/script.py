@@ -71,6 +71,9 @@ class Script:
     # the author's camera moves ("follow"): (simulation frame, azimuth_rad, elevation_rad)
     # keys eased between; empty for a camera that only drifts around the first shot
     camera_keys: list[tuple[int, float, float]] = field(default_factory=list)
+    # where the arm comes from: beside the lens ("lens", the drifting camera's operator) or
+    # from the image side the part is on ("side", the author who turns to each step)
+    arm: str = "lens"
 
     # -- camera ------------------------------------------------------------------------
     def shot_at(self, j: int) -> CameraShot:
@@ -269,7 +272,8 @@ def build_script(parts: list[SynthPart], plan: list[Removal], difficulty: Diffic
                        (warm, 1.0, 1.0 / warm)))
     return Script(n_frames, fps, steps, shots, center, radius, float(lo[1]),
                   float(rng.uniform(0, 2 * np.pi)), events, difficulty,
-                  rng.uniform(0, 2 * np.pi, size=16), keys)
+                  rng.uniform(0, 2 * np.pi, size=16), keys,
+                  "side" if camera == "follow" else "lens")
 
 
 def smooth01(x: float) -> float:

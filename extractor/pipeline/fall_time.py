@@ -22,14 +22,20 @@ Event = tuple[str, int, list[list[str]]]
 
 
 def fall_frame(series: Sequence[tuple[int, float]], early_n: int = 15, window: int = 9,
-               share: float = 0.5, min_level: float = 0.3, stay_share: float = 0.8
-               ) -> int | None:
+               share: float = 0.5, min_level: float = 0.3, stay_share: float = 0.8,
+               touches: Sequence[int] | None = None, touch_frames: int = 30,
+               hold_frames: int = 60) -> int | None:
     """The first frame (in reading order) from which the median of the next ``window``
     values of P(O_k) is under ``share`` of the part's early level (the median of its first
     ``early_n`` values, while it surely was there), and ``stay_share`` of all the values
     after it are too. None when there are too few values, the early level is under
     ``min_level`` (its colours never told it from its surroundings) or the evidence never
-    fell. ``series``: (frame, P(O_k)) in the order the frames were read."""
+    fell. ``series``: (frame, P(O_k)) in the order the frames were read.
+
+    With ``touches`` (the frames a hand was over the part), a part leaves in a hand: the
+    fall must come within ``touch_frames`` of a touch, and it must hold for the next
+    ``hold_frames`` values rather than for the rest of the video (a thin rod's seat that,
+    from another side, shows colours like its own does not bring it back)."""
     if len(series) < early_n + window:
         return None
     vals = np.array([v for _, v in series], np.float64)
@@ -37,12 +43,23 @@ def fall_frame(series: Sequence[tuple[int, float]], early_n: int = 15, window: i
     if early < min_level:
         return None
     level = share * early
+    touched = np.sort(np.asarray(touches, np.int64)) if touches is not None else None
     windows = np.lib.stride_tricks.sliding_window_view(vals[early_n:], window)
     for j in np.flatnonzero(np.median(windows, axis=1) < level):
-        # ... and stays down: a part that has left does not come back (frames are read
-        # backwards through an assembly), a hand's shadow or a part carried past does
-        if float(np.mean(vals[early_n + int(j):] < level)) >= stay_share:
-            return int(series[early_n + int(j)][0])
+        at = early_n + int(j)
+        frame = int(series[at][0])
+        if touched is None:
+            # ... and stays down: a part that has left does not come back (frames are read
+            # backwards through an assembly), a hand's shadow or a part carried past does
+            if float(np.mean(vals[at:] < level)) >= stay_share:
+                return frame
+            continue
+        k = int(np.searchsorted(touched, frame))
+        near = [touched[q] for q in (k - 1, k) if 0 <= q < touched.size]
+        after = vals[at:at + hold_frames]
+        if near and min(abs(int(t) - frame) for t in near) <= touch_frames and \
+                after.size >= hold_frames and float(np.mean(after < level)) >= stay_share:
+            return frame
     return None
 
 
@@ -74,3 +91,41 @@ def place_by_fall(events: list[Event], fall_of: dict[str, int]
                                                         key=lambda t: (-t[0], t[1]))]
         result.append(ev)
     return result, {q for _, _, q in timed}
+
+
+def free_from(part: str, events: Sequence[Event], blockers: dict[str, list[frozenset[str]]],
+              hidden: set[str] | frozenset[str] = frozenset()) -> int | None:
+    """The first frame (in reading order) from which ``part`` could have left: for some
+    direction, every part blocking it had gone (detected or inferred in ``events``) or is
+    one of the ``hidden`` parts that hold nothing back. None: no bound (free from the start,
+    or no direction was cleared)."""
+    gone_at: dict[str, int] = {}
+    for pid, at, groups in events:
+        gone_at.setdefault(pid, at)
+        for group in groups:
+            for q in group:
+                gone_at.setdefault(q, at)
+    best: int | None = None
+    for blk in blockers.get(part, []):
+        if not all(q in gone_at or q in hidden for q in blk):
+            continue
+        ats = [gone_at[q] for q in blk if q in gone_at]
+        if not ats:
+            return None
+        # frames are read backwards: a blocker removed at frame a is gone before a
+        best = max(best if best is not None else -1, min(ats) - 1)
+    return best
+
+
+def retime_late(events: list[Event], fall_of: dict[str, int]) -> list[Event]:
+    """Detected removals whose part's own evidence fell long before it could be judged (a
+    steering column too small to judge until the camera turned, detected hundreds of frames
+    after it left) moved to their fall, keeping reading order (frames decreasing)."""
+    if not fall_of:
+        return events
+    kept = [ev for ev in events if ev[0] not in fall_of]
+    for pid, _, groups in (ev for ev in events if ev[0] in fall_of):
+        fall = fall_of[pid]
+        k = next((j for j, (_, at, _) in enumerate(kept) if at < fall), len(kept))
+        kept.insert(k, (pid, fall, groups))
+    return kept

@@ -8,6 +8,8 @@ included). Both are joint colour histograms with a few bits per channel.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 _EPS = 1e-6
@@ -16,6 +18,22 @@ _EPS = 1e-6
 def colour_bins(frame_bgr: np.ndarray, bits: int) -> np.ndarray:
     p = frame_bgr.astype(np.int32) >> (8 - bits)
     return (p[..., 0] << (2 * bits)) | (p[..., 1] << bits) | p[..., 2]
+
+
+def may_learn(p_o: float, reference: Sequence[float], *, t_track: float, share: float,
+              frames: int) -> bool:
+    """Whether a part's colour model may learn from a frame in which its P(O_k) is ``p_o``.
+
+    A part learns only while it surely is there: while its first ``frames`` values (its
+    ``reference``) are being collected (it cannot have left before it was judged), then
+    only with P(O_k) at least min(t_track, share * median reference). Learning from whatever
+    the footprint shows would teach a part that has gone the colours of what was behind it
+    (a black steering wheel's model becomes the dark grey chassis, and P(O_k) never falls).
+    ``share`` <= 0 turns the gate off.
+    """
+    if share <= 0 or len(reference) < frames:
+        return True
+    return p_o >= min(t_track, share * float(np.median(reference)))
 
 
 class PartColourModels:

@@ -35,9 +35,9 @@ from extractor.geometry.graph import AssemblyGraph
 from extractor.geometry.model import AssemblyModel
 from extractor.output.labels import Circle, mask_stats
 from extractor.pipeline.colours import colour_agreement
-from extractor.pipeline.fall_time import fall_frame, place_by_fall
+from extractor.pipeline.fall_time import fall_frame, free_from, place_by_fall, retime_late
 from extractor.pipeline.gl_masks import GLMaskRenderer, PartIndexRenderer
-from extractor.pipeline.part_colours import PartColourModels, colour_bins
+from extractor.pipeline.part_colours import PartColourModels, colour_bins, may_learn
 from extractor.pipeline.recovered import (
     RecoveredSequence,
     RecoveredStep,
@@ -93,14 +93,23 @@ class SequenceSettings:
     hypothesis_evidence: float = 0.2
     # ... or, chosen as the best explanation (by hypothesis_margin) this many frames in a row
     hypothesis_wins: int = 10
+    # neither counts in a frame where the part's own P(O_k) is at least this share of its
+    # reference level: its colours clearly say it is there
+    colour_veto_share: float = 0.75
     # an inferred part whose own (too small to judge) evidence fell is placed at that fall
     # among the detected removals, not with the removal that inferred it (fall_time.py)
     fall_timing: bool = True
+    # ... and a detected part whose evidence fell more than this many frames before it was
+    # seen leaving is placed at the fall (it could not be judged in between)
+    late_fall_frames: int = 60
     # removal relative to each part's own level: P(O_k) of its first informative frames
     # (while it is surely present) is its reference; it is removed below
     # min(t_removed, removal_share * reference), and a reference under min_reference means
     # its colours cannot tell it from its surroundings: it is inferred like a small part
     reference_frames: int = 12
+    # a part's colour model learns only in frames where its P(O_k) is at least
+    # min(t_track, learn_share * reference); 0: every part learns in every confident frame
+    learn_share: float = 0.8
     removal_share: float = 0.5
     min_reference: float = 0.25
     # a part is judged gone only in frames with no hand within this many pixels (or the
@@ -312,11 +321,16 @@ class SequenceExtractor:
         events: list[tuple[str, int, list[list[str]]]] = []  # (part, frame, inferred steps)
         evidence: dict[str, list[tuple[int, float]]] = {}  # part -> (frame, P(O_k)) read
         fall_of: dict[str, int] = {}  # inferred part -> the frame its evidence fell
+        late: dict[str, int] = {}  # detected part -> the much earlier frame its evidence fell
+        touches: dict[str, list[int]] = {}  # part -> frames a hand was over its box
         overlap = {pid: 0.0 for pid in self.ids}
         overlap_t = dict(overlap)  # overlap-weighted sum of the pass's frame counter
         history: dict[str, list[tuple[int, float, float]]] = {}  # (frame, P(O_k), level)
         seen_big: set[str] = set()
         reference: dict[str, list[float]] = {pid: [] for pid in self.ids}
+        # the first P(O_k) values of every part with pixels (judged or not): the level its
+        # colour model keeps learning near (part_colours.may_learn)
+        early: dict[str, list[float]] = {pid: [] for pid in self.ids}
         colourless: set[str] = set()  # cannot be told from its surroundings by colour
         suspects: set[str] = set()
         touched: set[str] = set()  # judged parts with hand pixels on their footprint
@@ -437,11 +451,6 @@ class SequenceExtractor:
             small = cv2.resize(img, (self.ks.width, self.ks.height),
                                interpolation=cv2.INTER_NEAREST)
             bins = colour_bins(small, self.colours.bits)
-            if conf > rs.t_track or not self.colours.learned.any():
-                region = self._region(part_index)
-                learn = [self.index[p] for p in present if p not in suspects]
-                self.colours.update(bins, part_index, region, np.array(learn, int),
-                                    small_hands)
             stats = self._part_stats(part_index, bins, small_hands)
             # hands' overlap with every present part's footprint, for ordering inferences
             if hand_stats[i][0]:
@@ -453,6 +462,11 @@ class SequenceExtractor:
                         x0, y0, x1, y1 = box
                         cover = float(hands[y0:y1, x0:x1].mean())
                         overlap[pid] += cover
+                        if cover > 0:
+                            tl = touches.setdefault(pid, [])
+                            tl.append(i)
+                            if len(tl) > 2000:  # bounded: the last ~minute of visits
+                                del tl[:1000]
                         overlap_t[pid] += cover * done
                         if self.trace is not None and cover > 0:
                             self.trace(i, {"~cover": f"{pid}={cover:.2f}"})
@@ -461,6 +475,7 @@ class SequenceExtractor:
             tracing = self.trace is not None
             touched_now: set[str] = set()
             below_uncounted: set[str] = set()  # look gone, not counted (hands near, outline)
+            colour_present: set[str] = set()  # judged, and its colours say it is there
             for pid in sorted(present):
                 st = stats.get(self.index[pid])
                 if st is None:
@@ -469,9 +484,13 @@ class SequenceExtractor:
                     slivers.discard(pid)
                     continue
                 n_px, big, solid, share, p_o, box = st
-                if (1.0 - share) * n_px >= 4:  # a clock for inferred parts (fall_time.py)
+                if (1.0 - share) * n_px >= 4 and self.colours.learned[self.index[pid]]:
+                    # a clock for inferred and late-judged parts (fall_time.py), read once
+                    # its colours are known (before, P(O_k) is 0 whatever is there)
                     ev = evidence.setdefault(pid, [])
                     ev.append((i, p_o))
+                    if len(early[pid]) < s.reference_frames:
+                        early[pid].append(p_o)
                     if len(ev) > 4000:  # bounded: its early level and the last ~2 minutes
                         del ev[50:1050]
                 why[pid] = f"{p_o:+.2f} px{n_px} hand{share:.2f}" if tracing else ""
@@ -520,6 +539,8 @@ class SequenceExtractor:
                     why[pid] += " colourless" if pid in colourless else " blocked"
                     continue
                 level = min(rs.t_removed, s.removal_share * float(np.median(ref)))
+                if p_o >= s.colour_veto_share * float(np.median(ref)):
+                    colour_present.add(pid)
                 verdict = Verdict.BELOW if p_o < level else Verdict.PRESENT
                 hist = history.setdefault(pid, [])
                 hist.append((i, p_o, level))
@@ -541,6 +562,17 @@ class SequenceExtractor:
                 observations[pid] = PartObservation(verdict, p_o, n_px, share)
             suspects = {p for p, o in observations.items() if o.verdict is Verdict.BELOW} | \
                 below_uncounted
+            if conf > rs.t_track or not self.colours.learned.any():
+                # a part learns its colours only while it surely is there (may_learn)
+                learn = []
+                for p in present - suspects:
+                    st = stats.get(self.index[p])
+                    if st is None or may_learn(st[4], reference[p] or early[p],
+                                               t_track=rs.t_track, share=s.learn_share,
+                                               frames=s.reference_frames):
+                        learn.append(self.index[p])
+                self.colours.update(bins, part_index, self._region(part_index),
+                                    np.array(learn, int), small_hands)
             touched = touched_now & free  # only a removable part can be moving away
             total_px = sum(st[0] for st in stats.values())
             touched_share = {p: stats[self.index[p]][0] / total_px for p in touched} \
@@ -562,6 +594,11 @@ class SequenceExtractor:
                 st = stats.get(self.index[winner])
                 if st is None or st[3] <= rs.max_hand_share:
                     won.setdefault(winner, [i, 0])[1] += 1
+            # ... unless its own colours say, clearly, that it is there (a battery whose
+            # outline a slightly wrong pose explains better without it)
+            for p in colour_present:
+                won.pop(p, None)
+                beaten.pop(p, None)
             gone_by_outline = [(p, first) for p, (first, n) in won.items()
                                if n >= s.hypothesis_wins and p in present]
             gone_by_outline += [(p, first) for p, (first, n) in beaten.items()
@@ -575,20 +612,33 @@ class SequenceExtractor:
                 if reference[pid]:
                     at = removal_onset(history.get(pid, []), at, float(np.median(reference[pid])))
                 hidden = undetectable | colourless
+                if s.fall_timing:
+                    # seen leaving long after its own evidence fell (too small to judge
+                    # until the camera turned): it left at the fall, once it could
+                    fell = fall_frame(evidence.get(pid, []), touches=touches.get(pid, []))
+                    bound = free_from(pid, events, self.blockers, hidden)
+                    if fell is not None and bound is not None:
+                        fell = min(fell, bound)
+                    if fell is not None and fell > at + s.late_fall_frames:
+                        late[pid] = fell
                 inferred = infer_hidden_removals(
                     pid, present, self.blockers, overlap,
                     detectable=frozenset(seen_big - hidden),
                     hand_time={p: overlap_t[p] / overlap[p] for p in overlap if overlap[p]})
                 gone = {p for st in inferred for p in st}
+                # ... only those never seen large enough to judge: a hub seen in its tyre
+                # leaves in its own time, and taking it with the tyre would hand its pixels
+                # to the axle behind it (which then looks gone when the hub goes)
                 mates = sorted(q for q in self.step_of.get(pid, frozenset())
-                               if q in present and q != pid and q not in gone and q in hidden)
+                               if q in present and q != pid and q not in gone and q in hidden
+                               and q not in seen_big)
                 if mates:
                     inferred.append(mates)
                     gone |= set(mates)
                 events.append((pid, at, inferred))
                 if s.fall_timing:
                     for q in gone:
-                        fell = fall_frame(evidence.get(q, []))
+                        fell = fall_frame(evidence.get(q, []), touches=touches.get(q, []))
                         if fell is not None:
                             fall_of[q] = fell
                 present -= gone | {pid}
@@ -613,6 +663,8 @@ class SequenceExtractor:
                     for q in present:
                         self.colours.learned[self.index[q]] = False
                         reference[q] = []
+                        early[q] = []
+                        evidence[q] = []
                         colourless.discard(q)
             if progress is not None:
                 progress(done + 1, n_frames)
@@ -630,7 +682,7 @@ class SequenceExtractor:
                 rest[-1].append(p)
             else:
                 rest.append([p])
-        events, alone = place_by_fall(events, fall_of)
+        events, alone = place_by_fall(retime_late(events, late), fall_of)
         seq = assemble_steps(events, rest, n_frames, alone, order if order else None)
         removal_frames = {p: f + 1 for p, f, _ in events}
         for _, f, inferred in events:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from extractor.pipeline.fall_time import fall_frame, place_by_fall
+from extractor.pipeline.fall_time import fall_frame, free_from, place_by_fall, retime_late
 
 
 def _series(levels: list[tuple[int, float]], start: int = 1000, noise: float = 0.08,
@@ -69,3 +69,43 @@ def test_a_dip_that_comes_back_is_no_fall_the_later_one_that_stays_is() -> None:
     s = _series([(40, 0.8), (20, 0.1), (40, 0.8), (30, 0.05)])
     fell = fall_frame(s)
     assert fell is not None and abs(fell - (1000 - 100)) <= 4
+
+
+def test_a_late_detection_moves_to_its_fall_in_reading_order() -> None:
+    # the steering column fell at 1332, right after the wheel left (1401), but was judged
+    # only at 414 when the camera showed it large enough; the seats went in between
+    events = [("wheel", 1401, []), ("seat_r", 1192, []), ("seat_l", 1137, [["pin"]]),
+              ("column", 414, [["clip"]]), ("motor", 400, [])]
+    out = retime_late(events, {"column": 1332})
+    assert [e[0] for e in out] == ["wheel", "column", "seat_r", "seat_l", "motor"]
+    assert out[1] == ("column", 1332, [["clip"]])  # its inferred parts go with it
+    assert retime_late(events, {}) == events
+
+
+def test_a_part_is_free_only_once_its_blockers_have_gone() -> None:
+    events = [("wheel", 1401, []), ("shell", 1458, [["screw"]]), ("seat", 1192, [])]
+    # the column leaves upwards once the wheel is off, or sideways once the seat is
+    blockers = {"column": [frozenset({"wheel"}), frozenset({"seat", "screw"})]}
+    assert free_from("column", events, blockers) == 1400
+    # a direction held only by parts still there is not cleared ...
+    assert free_from("column", events[1:], blockers) == 1191
+    # ... unless those hold nothing back (too small to judge)
+    assert free_from("column", events[1:], {"column": [frozenset({"wheel", "nut"})]},
+                     hidden={"wheel", "nut"}) is None
+    assert free_from("column", events, {"column": [frozenset()]}) is None  # never held
+    assert free_from("column", [], blockers) is None
+
+
+def test_with_touches_a_fall_counts_only_next_to_a_hand_and_needs_to_hold_not_last() -> None:
+    # 40 frames there, 70 gone, then 60 frames whose colours look like it again (its seat
+    # seen from another side): without touches that is no fall (it did not stay down)
+    s = _series([(40, 0.8), (70, -0.5), (60, 0.6)])
+    assert fall_frame(s) is None
+    fell = fall_frame(s, touches=list(range(975, 955, -1)))  # a hand over it up to 956
+    assert fell is not None and abs(fell - (1000 - 40)) <= 4
+    # the same fall with no hand anywhere near it is not the part leaving
+    assert fall_frame(s, touches=[]) is None
+    assert fall_frame(s, touches=[800, 700]) is None
+    # a hand that comes by while the colours dip for 20 frames only: not a fall
+    dip = _series([(40, 0.8), (20, -0.5), (80, 0.8)])
+    assert fall_frame(dip, touches=list(range(975, 955, -1))) is None

@@ -124,9 +124,15 @@ class TextureBaker:
 
     def add_view(self, rgb: np.ndarray, k: IntrinsicsLike, T_cam_model: np.ndarray,
                  depth_m: np.ndarray, exclude: np.ndarray | None = None,
-                 present: Sequence[bool] | None = None, depth_tol_m: float = 0.004) -> None:
+                 present: Sequence[bool] | None = None, depth_tol_m: float = 0.004,
+                 part_index: np.ndarray | None = None) -> None:
         """One frame: ``rgb`` (H, W, 3) uint8, ``depth_m`` the render of every present part at
-        this pose (0 = empty), ``exclude`` the hand-and-tool mask, ``present`` per part."""
+        this pose (0 = empty), ``exclude`` the hand-and-tool mask, ``present`` per part.
+        ``part_index`` (H, W) int, the same render's part at each pixel (-1 = none; part i
+        is this baker's i-th): a texel takes a pixel's colour only where its own part is
+        the one in front. The depth test alone lets a texel within its tolerance behind
+        another part's surface (a screw head under a shell, a bumper's edge tucked under
+        it) take that surface's colour."""
         h, w = depth_m.shape
         R = np.asarray(T_cam_model[:3, :3], np.float64)
         t = np.asarray(T_cam_model[:3, 3], np.float64)
@@ -136,6 +142,7 @@ class TextureBaker:
         colours = rgb.reshape(-1, 3)
         depth = depth_m.reshape(-1)
         excl = None if exclude is None else np.asarray(exclude, bool).reshape(-1)
+        owner = None if part_index is None else np.asarray(part_index).reshape(-1)
         for i in range(len(self.parts)):
             if present is not None and not present[i]:
                 continue
@@ -172,6 +179,8 @@ class TextureBaker:
             keep = (d > 0) & (np.abs(d - z) < depth_tol_m + 0.01 * z)
             if excl is not None:
                 keep &= ~excl[lin]
+            if owner is not None:
+                keep &= owner[lin] == i
             lin, cos = lin[keep], cos[keep]
             idx = idx[sel[keep]]
             weight = cos * cos

@@ -348,7 +348,7 @@ def _outputs(model: AssemblyModel, graph: AssemblyGraph, plan: Plan, seq: Recove
             rim = cv2.dilate(lab, _RIM) != cv2.erode(lab, _RIM)
             excl = hands(store[f], depth > 0) | rim
             baker.add_view(img, k, seq.poses[f], depth, exclude=excl,
-                           present=[p.id in present for p in model.parts])
+                           present=[p.id in present for p in model.parts], part_index=pidx)
             if callable(bar):
                 bar(j + 1, len(views))
         atlases = baker.finish()

@@ -165,3 +165,34 @@ def test_texel_samples_lie_on_the_surface() -> None:
     # and carries that face's normal: radial on a sphere, to within the facet size
     radial = part.texel_pos / r[:, None]
     assert np.abs((part.texel_normal * radial).sum(1)).min() > 0.95
+
+
+@pytest.mark.parametrize("with_index", [False, True])
+def test_a_surface_just_under_another_takes_its_own_colour_given_the_part_index(
+        gl, with_index: bool) -> None:
+    """A red plate 3 mm under a blue cover's top face (a screw head under a shell): within
+    the depth tolerance, so the depth test alone paints the plate's top blue; with the
+    render's part index only the cover's own texels take the pixels it shows."""
+    cover = trimesh.creation.box(extents=(0.08, 0.08, 0.01))
+    cover.apply_translation((0, 0, 0.005))  # top face at z = 0.01
+    plate = trimesh.creation.box(extents=(0.04, 0.04, 0.004))
+    plate.apply_translation((0, 0, 0.005))  # top face at z = 0.007, inside the cover
+    meshes = [cover, plate]
+    k = CameraIntrinsics.from_fov(320, 240, 45.0)
+    parts = [unwrap_part("cover", cover, BLUE, 64), unwrap_part("plate", plate, RED, 64)]
+    renderer = PartRenderer(gl, [MeshPart(m.vertices, m.faces, c) for m, c in
+                                 zip(meshes, (BLUE, RED), strict=True)], k.width, k.height)
+    baker = TextureBaker(parts)
+    for T in [look_at(np.array([0.02 * i, 0.01, 0.3])) for i in range(-2, 3)]:
+        out = renderer.render(k, T, light=FLAT)
+        assert out.color is not None and out.depth_m is not None
+        baker.add_view(out.color, k, T, out.depth_m,
+                       part_index=out.part_index if with_index else None)
+    renderer.release()
+    rc = parts[1].texel_rc  # every texel of the plate
+    seen = baker._w[1] > 0
+    if with_index:
+        assert not seen.any()  # the plate is never in front: it takes no colour at all
+    else:
+        tex = baker.finish()[1][rc[seen][:, 0], rc[seen][:, 1]].astype(float)
+        assert seen.any() and tex[:, 2].mean() > tex[:, 0].mean()  # painted blue

@@ -136,6 +136,7 @@ def test_texture_colours_match_the_video(synthetic, extraction, gl) -> None:
     ids = [p.id for p in model.parts if p.id in report.textures]
     unwrapped = [report.textures[p][0] for p in ids]
     baker = TextureBaker(unwrapped)
+    lut = np.array([ids.index(p.id) if p.id in ids else -2 for p in model.parts])
     r = PartRenderer(gl, [MeshPart(np.asarray(p.mesh.vertices), np.asarray(p.mesh.faces),
                                    name=p.id) for p in model.parts], k.width, k.height)
     try:
@@ -145,10 +146,13 @@ def test_texture_colours_match_the_video(synthetic, extraction, gl) -> None:
                 present = np.array([bool(frames["part_in_place"][f, order.index(p.id)])
                                     for p in model.parts])
                 out = r.render(k, T, visible=present)
-                assert out.depth_m is not None
+                assert out.depth_m is not None and out.part_index is not None
+                # the render numbers the model's parts; the baker, the textured ones
+                own = np.where(out.part_index >= 0, lut[np.maximum(out.part_index, 0)], -1)
                 baker.add_view(cv2.cvtColor(store[f], cv2.COLOR_BGR2RGB), k, T, out.depth_m,
                                exclude=unpack_masks(frames["hand_masks"][f], truth["width"]),
-                               present=[bool(present[model.index(p)]) for p in ids])
+                               present=[bool(present[model.index(p)]) for p in ids],
+                               part_index=own)
     finally:
         r.release()
     want = baker.finish()

@@ -34,8 +34,9 @@ def fall_frame(series: Sequence[tuple[int, float]], early_n: int = 15, window: i
 
     With ``touches`` (the frames a hand was over the part), a part leaves in a hand: the
     fall must come within ``touch_frames`` of a touch, and it must hold for the next
-    ``hold_frames`` values rather than for the rest of the video (a thin rod's seat that,
-    from another side, shows colours like its own does not bring it back)."""
+    ``hold_frames`` values (or all there are, at least twice ``window``: a taillight is
+    out of sight soon after it left) rather than for the rest of the video (a thin rod's
+    seat that, from another side, shows colours like its own does not bring it back)."""
     if len(series) < early_n + window:
         return None
     vals = np.array([v for _, v in series], np.float64)
@@ -58,7 +59,7 @@ def fall_frame(series: Sequence[tuple[int, float]], early_n: int = 15, window: i
         near = [touched[q] for q in (k - 1, k) if 0 <= q < touched.size]
         after = vals[at:at + hold_frames]
         if near and min(abs(int(t) - frame) for t in near) <= touch_frames and \
-                after.size >= hold_frames and float(np.mean(after < level)) >= stay_share:
+                after.size >= 2 * window and float(np.mean(after < level)) >= stay_share:
             return frame
     return None
 

@@ -115,6 +115,9 @@ class SequenceSettings:
     # a part is judged gone only in frames with no hand within this many pixels (or the
     # part's own size, if larger) of its box; negative: hands near do not matter
     hand_clear_px: int = 24
+    # a hand within this many pixels (a tool's length; or the part's size, if larger) of a
+    # part's box is a visit to it: the fall of a part's evidence counts only next to one
+    touch_px: int = 64
     hand_fit_frames: int = 16
     hand_fit_span: int = 60  # frames before the last one used for the first hand fit
     hand_refit_every: int = 240
@@ -462,11 +465,17 @@ class SequenceExtractor:
                         x0, y0, x1, y1 = box
                         cover = float(hands[y0:y1, x0:x1].mean())
                         overlap[pid] += cover
-                        if cover > 0:
+                        # a visit: a hand on or next to the box (the hand holding the
+                        # screwdriver that takes a taillight out is a tool's length away)
+                        m = max(s.touch_px, x1 - x0, y1 - y0)
+                        if cover > 0 or hands[max(0, y0 - m):y1 + m,
+                                              max(0, x0 - m):x1 + m].any():
                             tl = touches.setdefault(pid, [])
                             tl.append(i)
                             if len(tl) > 2000:  # bounded: the last ~minute of visits
                                 del tl[:1000]
+                            if self.trace is not None:
+                                self.trace(i, {"~touch": pid})
                         overlap_t[pid] += cover * done
                         if self.trace is not None and cover > 0:
                             self.trace(i, {"~cover": f"{pid}={cover:.2f}"})

@@ -109,3 +109,12 @@ def test_with_touches_a_fall_counts_only_next_to_a_hand_and_needs_to_hold_not_la
     # a hand that comes by while the colours dip for 20 frames only: not a fall
     dip = _series([(40, 0.8), (20, -0.5), (80, 0.8)])
     assert fall_frame(dip, touches=list(range(975, 955, -1))) is None
+
+
+def test_with_touches_a_fall_near_the_end_of_the_evidence_holds_for_what_is_left() -> None:
+    # the taillight is out of view 30 frames after it went: its last values are all down
+    s = _series([(40, 0.9), (30, -0.8)])
+    touch = list(range(965, 955, -1))
+    fell = fall_frame(s, touches=touch)
+    assert fell is not None and abs(fell - 960) <= 4
+    assert fall_frame(_series([(40, 0.9), (12, -0.8)]), touches=touch) is None  # too few

@@ -1,8 +1,9 @@
-"""Build packages/toy-car.smtut from assets/toy_car: the CAD model and its stated assembly order.
+"""Build a CAD-only package of assets/toy_car: the CAD model and its stated assembly order.
 
-This is the CAD-only sample (no video labels) that lets the player run on a fresh machine; the
-extractor's own output (`./dev.sh extract`) replaces it once a video of the car is processed.
-Run: .venv/bin/python packages/build_cad_sample.py
+No video: no labels, the parts in their CAD colours. The bundled sample packages/toy-car.smtut
+is the extractor's own output (`./dev.sh extract`); this one is for comparing with it, or for
+a player without the extractor's output. Run: .venv/bin/python packages/build_cad_sample.py [OUT]
+(default out/toy-car-cad.smtut).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from player.package import Animation, ExtractorInfo, Manifest, Part, PartMotion,
 
 ROOT = Path(__file__).resolve().parent.parent
 ASSET = ROOT / "assets" / "toy_car"
-OUT = ROOT / "packages" / "toy-car.smtut"
+OUT = ROOT / "out" / "toy-car-cad.smtut"
 MARGIN_M = 0.03
 
 
@@ -64,8 +65,10 @@ def main() -> int:
         description="A 34-part toy car, built from the CAD model and its stated assembly order.",
         extractor=ExtractorInfo("packages/build_cad_sample.py", "1",
                                 {"source": "assets/toy_car/parts.json", "margin_m": MARGIN_M}))
-    write_package(OUT, manifest, {"model.glb": glb})
-    print(f"wrote {OUT.relative_to(ROOT)}: {len(parts)} parts, {len(steps)} steps")
+    out = Path(sys.argv[1]) if len(sys.argv) > 1 else OUT
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_package(out, manifest, {"model.glb": glb})
+    print(f"wrote {out}: {len(parts)} parts, {len(steps)} steps")
     return 0
 
 

@@ -39,6 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "follow: the camera turns between steps to show each part's seat "
                              "and the hand reaches in from that side, as an author filming a "
                              "tutorial would (default drift)")
+    parser.add_argument("--last-steps", type=int, default=0, metavar="N",
+                        help="film only the plan's last N assembly steps (the rest of the "
+                             "object stays assembled): a short video of a large model "
+                             "(default 0: all steps)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -47,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
 
     settings = SynthSettings(seed=args.seed, difficulty=args.difficulty, width=args.width,
                              height=args.height, fps=args.fps, plan=args.plan,
-                             camera=args.camera)
+                             camera=args.camera, last_steps=args.last_steps)
     try:
         result = generate(args.model, args.out, settings, progress=stderr_progress("synth"))
     except SynthInputError as exc:

@@ -75,6 +75,9 @@ class SynthSettings:
     fov_x_deg: float = 62.0
     plan: str = "auto"  # where the removal order comes from, see model.removal_plan
     camera: str = "drift"  # "drift" around one framing, or "follow" each step (script.py)
+    # film only the plan's last this many assembly steps (the disassembly's first): the rest
+    # of the object stays assembled all through; a short video of a large model. 0: all
+    last_steps: int = 0
 
 
 @dataclass
@@ -222,6 +225,8 @@ def _check_settings(settings: SynthSettings) -> None:
         raise SynthInputError("fps must be between 1 and 240")
     if settings.camera not in CAMERAS:
         raise SynthInputError(f"unknown camera {settings.camera!r} (one of {', '.join(CAMERAS)})")
+    if settings.last_steps < 0:
+        raise SynthInputError("last_steps must be 0 (all) or more")
 
 
 class SynthVideo:
@@ -233,6 +238,10 @@ class SynthVideo:
         self.settings = settings
         self.parts = parts if parts is not None else load_parts(model_path)
         self.plan, self.plan_source = removal_plan(model_path, self.parts, settings.plan, ctx)
+        if settings.last_steps:
+            # the plan is in removal order: its first removals are the last assembly steps
+            keep = sorted({r.step for r in self.plan}, reverse=True)[:settings.last_steps]
+            self.plan = [r for r in self.plan if r.step in keep]
         rng = np.random.default_rng(settings.seed)
         self.difficulty = DIFFICULTIES[settings.difficulty]
         self.script = build_script(self.parts, self.plan, self.difficulty, rng, settings.fps,
@@ -262,7 +271,7 @@ class SynthVideo:
         visible = np.ones(n_total, bool)
         visible[hand_slice] = False
         visible[tool_slice] = False
-        in_place = np.zeros(P, bool)
+        in_place = np.ones(P, bool)  # a part the plan does not move (last_steps) stays
         offsets = np.zeros((P, 3))
         for st in script.steps:
             i = self._index_of[st.removal.part_id]

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from extractor.synth.generate import SynthSettings, generate, unpack_masks
+from extractor.synth.model import SynthInputError
 from tests.vision.synth_models import write_block_model
 
 pytestmark = [pytest.mark.gl, pytest.mark.slow]
@@ -195,3 +196,31 @@ def test_the_follow_camera_shows_parts_the_drifting_camera_hides(gl_context) -> 
     hidden = {p for p, n in seen["drift"].items() if n < 40}
     assert hidden, seen["drift"]  # else this car does not test the follow camera
     assert min(seen["follow"].values()) >= 60, seen["follow"]
+
+
+def test_last_steps_films_only_the_plans_last_assembly_steps(gl_context) -> None:  # type: ignore[no-untyped-def]
+    from extractor.synth.generate import SynthVideo
+
+    car = Path(__file__).resolve().parents[2] / "assets" / "toy_car" / "toy_car.glb"
+    if not car.exists():
+        pytest.skip("assets/toy_car/toy_car.glb not built")
+    full = SynthVideo(gl_context, car, SynthSettings(seed=1, difficulty="easy", width=W,
+                                                     height=H, plan="stated"))
+    short = SynthVideo(gl_context, car, SynthSettings(seed=1, difficulty="easy", width=W,
+                                                      height=H, plan="stated", last_steps=2))
+    try:
+        steps = sorted({r.step for r in full.plan})
+        assert {r.step for r in short.plan} == set(steps[-2:])
+        # the same removals, in the same order, as the full video's first ones
+        assert [r.part_id for r in short.plan] == [r.part_id for r in full.plan][:len(short.plan)]
+        assert short.n_frames < full.n_frames / 4
+        # every part the short video leaves in place is there in its first frame
+        kept = {r.part_id for r in full.plan} - {r.part_id for r in short.plan}
+        first = short.render(0)
+        ids = [p.id for p in short.parts]
+        assert all(first.in_place[ids.index(p)] for p in kept)
+    finally:
+        full.release()
+        short.release()
+    with pytest.raises(SynthInputError):
+        SynthVideo(gl_context, car, SynthSettings(last_steps=-1))

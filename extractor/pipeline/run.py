@@ -13,7 +13,7 @@ import tempfile
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import cv2
@@ -268,7 +268,9 @@ def _settings_json(opts: ExtractOptions) -> dict[str, object]:
             "frames_below": r.frames_below, "hypotheses": s.hypotheses,
             "lost_confidence": s.lost_confidence, "texture_px": opts.texture_px,
             "texture_views": opts.texture_views, "label_px": opts.label_px,
-            "intrinsics": str(opts.intrinsics) if opts.intrinsics else f"hfov {opts.hfov_deg}"}
+            # the file's name, not where it was on the author's machine
+            "intrinsics": opts.intrinsics.name if opts.intrinsics else f"hfov {opts.hfov_deg}",
+            "sequence": asdict(s)}  # every setting of the backward pass
 
 
 def _outputs(model: AssemblyModel, graph: AssemblyGraph, plan: Plan, seq: RecoveredSequence,

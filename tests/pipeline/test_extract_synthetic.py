@@ -182,6 +182,12 @@ def test_package_validates_and_renders_each_step(extraction) -> None:
     seq = report.sequence
     assert seq is not None
     validate_package(out)
+    from player.package import open_package
+    with open_package(out) as pkg:
+        used = pkg.manifest.extractor.settings
+    # the settings used, every one of the backward pass's; no path of the author's machine
+    assert used["sequence"]["learn_share"] == ExtractOptions().sequence.learn_share
+    assert used["intrinsics"] == "intrinsics.json"
     for step in range(1, len(seq.steps) + 1):
         img = render_screenshot(out, step, size=(320, 180))
         assert img.shape == (180, 320, 3)

@@ -92,3 +92,33 @@ def test_video_shorter_than_a_second(tmp_path: Path) -> None:
     write_video(p, 20)
     with pytest.raises(VideoError, match="at least 1 s"):
         FrameStore(p)
+
+
+def test_spilled_frames_are_the_jpeg_round_trip_of_each_frame_in_order(clip: Path) -> None:
+    """The encoding pool writes frame i's bytes at frame i's offset (not a neighbour's)."""
+    frame_bytes = 320 * 180 * 3
+    with FrameStore(clip) as held, \
+            FrameStore(clip, memory_budget_bytes=10 * frame_bytes, prefetch=0) as spilled:
+        for i in range(len(held)):
+            _ok, buf = cv2.imencode(".jpg", held[i], [cv2.IMWRITE_JPEG_QUALITY, 95])
+            want = held[i] if i < 10 else cv2.imdecode(buf, cv2.IMREAD_COLOR)
+            assert want is not None
+            assert np.array_equal(spilled[i], want), i
+
+
+def test_prefetched_reads_equal_plain_reads_in_any_order(clip: Path) -> None:
+    """Decoding ahead of a backward or forward reader gives the same frames as decoding on
+    request, also when the reader jumps about or reads a frame twice; each frame handed
+    over is the caller's own."""
+    budget = 10 * 320 * 180 * 3
+    order = [*range(44, 20, -1), 3, 30, 29, 28, 7, *range(8, 45), 44, 44, 43, 12, 11, 10, 9]
+    with FrameStore(clip, memory_budget_bytes=budget, prefetch=0) as plain, \
+            FrameStore(clip, memory_budget_bytes=budget, prefetch=3) as ahead:
+        for i in order:
+            a = ahead[i]
+            assert np.array_equal(a, plain[i]), i
+            if i >= 10:  # spilled: a fresh array, writing it changes nothing stored
+                a[:] = 0
+        assert [bar_index(f, 45) for _, f in ahead.backward()] == list(range(44, -1, -1))
+        assert len(ahead._ahead) <= 3
+    assert ahead._ahead == {} and ahead._reader is None

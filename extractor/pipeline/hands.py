@@ -12,11 +12,20 @@ skin competes with the object's colours rather than the table's.
 Measured on the synthetic small model (seed 3, easy) with truth footprints: precision 0.99,
 recall 0.44 (the synthetic hand has the table's colour; the pixels it misses are those no
 colour model can separate); on the car video: 0.90 / 0.58.
+
+Half of a fit's time is its motion masks (ORB features, homographies and warps between the
+sampled frames), which depend on those frames alone. The backward pass knows which frames
+every fit will sample before it starts (``fit_schedule``): given them (``plan_fits``), a
+worker thread computes the next fit's motion masks while the pass tracks the frames before
+it, and ``fit`` takes them when its sampled frames are exactly the planned ones (compared
+pixel for pixel), else computes them itself. The model is the same either way.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections import deque
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -40,6 +49,45 @@ class VideoHands:
         self.s = settings or PipelineHandSettings()
         self.model = HandSegmenter(HandSettings(work_width=self.s.work_width))
         self.fitted = False
+        self._plan: deque[list[int]] = deque()
+        self._frame: Callable[[int], np.ndarray] | None = None
+        self._worker: ThreadPoolExecutor | None = None
+        self._next: Future[tuple[list[np.ndarray], list[np.ndarray] | None]] | None = None
+        self.motion_ahead = [0, 0]  # fits that took the planned motion masks, that did not
+
+    def plan_fits(self, schedule: Sequence[Sequence[int]],
+                  frame: Callable[[int], np.ndarray]) -> None:
+        """The frames (indices for ``frame``, BGR) of each coming ``fit``, in order: each
+        fit's motion masks are computed by a worker thread ahead of it (see the module doc).
+        """
+        self._plan = deque([int(f) for f in fits] for fits in schedule)
+        self._frame = frame
+        self._next = None
+        self._submit_next()
+
+    def _submit_next(self) -> None:
+        if not self._plan or self._frame is None:
+            self._next = None
+            return
+        if self._worker is None:
+            self._worker = ThreadPoolExecutor(1, thread_name_prefix="hands-motion")
+        self._next = self._worker.submit(self._motion_of, self._plan.popleft(), self._frame)
+
+    def _motion_of(self, frames: list[int], frame: Callable[[int], np.ndarray]
+                   ) -> tuple[list[np.ndarray], list[np.ndarray] | None]:
+        seg = HandSegmenter(HandSettings(work_width=self.s.work_width))
+        smalls = seg.fit_smalls([cv2.cvtColor(frame(f), cv2.COLOR_BGR2RGB) for f in frames])
+        return smalls, seg.motion_masks(smalls)
+
+    def close(self) -> None:
+        """Stop computing ahead (the worker finishes what it started)."""
+        self._plan.clear()
+        if self._next is not None:
+            self._next.cancel()
+            self._next = None
+        if self._worker is not None:
+            self._worker.shutdown(wait=True)
+            self._worker = None
 
     def _background(self, footprint: np.ndarray) -> np.ndarray:
         h, w = footprint.shape
@@ -54,8 +102,28 @@ class VideoHands:
         om = [None if fp is None else np.asarray(fp, bool) for fp in footprints]
         bm = [None if fp is None else self._background(fp) for fp in footprints]
         self.model = HandSegmenter(HandSettings(work_width=self.s.work_width))
+        ahead, self._next = self._next, None
+        if ahead is not None:
+            self.model.motion = self._planned(ahead, self.model)
+        self._submit_next()  # the next fit's, while the pass goes on to it
         self.model.fit(rgb, om, bm)
         self.fitted = True
+
+    def _planned(self, ahead: Future[tuple[list[np.ndarray], list[np.ndarray] | None]],
+                 model: HandSegmenter) -> Callable[[list[np.ndarray]], list[np.ndarray] | None]:
+        def motion(smalls: list[np.ndarray]) -> list[np.ndarray] | None:
+            try:
+                planned, masks = ahead.result()
+            except Exception:  # computed again below, where it raises if it must
+                planned, masks = [], None
+            if len(planned) == len(smalls) and all(
+                    a.shape == b.shape and np.array_equal(a, b)
+                    for a, b in zip(planned, smalls, strict=True)):
+                self.motion_ahead[0] += 1
+                return masks
+            self.motion_ahead[1] += 1
+            return model.motion_masks(smalls)
+        return motion
 
     def __call__(self, frame_bgr: np.ndarray, footprint: np.ndarray | None = None
                  ) -> np.ndarray:
@@ -65,6 +133,22 @@ class VideoHands:
             return np.zeros(frame_bgr.shape[:2], bool)
         m = self.model.segment(cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2RGB), footprint)
         return np.asarray(m.hand | m.tool)
+
+
+def fit_schedule(n_frames: int, fit_frames: int, fit_span: int, refit_every: int
+                 ) -> list[list[int]]:
+    """The frames the backward pass (pipeline.sequence) fits the hand model on, in order:
+    ``fit_frames`` spread over the last ``fit_span`` frames, then at every ``refit_every``-th
+    frame of the pass (frame i, before it is tracked) ``fit_frames`` spread over the frames
+    tracked so far (i + 1 .. the last)."""
+    last = n_frames - 1
+    out = [[int(f) for f in np.unique(np.linspace(max(0, last - fit_span), last,
+                                                  fit_frames).round())]]
+    for done in range(refit_every, n_frames, refit_every) if refit_every > 0 else ():
+        first = last - done + 1  # the lowest frame tracked so far
+        out.append([first + int(j) for j in np.unique(np.linspace(0, done - 1, fit_frames)
+                                                       .round().astype(int))])
+    return out
 
 
 def no_hands(frame_bgr: np.ndarray, footprint: np.ndarray | None = None) -> np.ndarray:

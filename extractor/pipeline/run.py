@@ -225,6 +225,7 @@ def extract(video: Path, model_path: Path, out: Path, opts: ExtractOptions | Non
                     seq = ex.run(info.frame_count, store.__getitem__, prog("track backwards"))
                 finally:
                     ex.close()
+                    hands.close()  # its worker for the pass's fits (it segments on)
             seq.steps = merge_by_plan(seq.steps, groups)
             report.sequence = seq
             if sequence_json is not None:

@@ -37,6 +37,7 @@ from extractor.output.labels import Circle, mask_stats
 from extractor.pipeline.colours import colour_agreement
 from extractor.pipeline.fall_time import fall_frame, place_by_fall
 from extractor.pipeline.gl_masks import GLMaskRenderer, PartIndexRenderer
+from extractor.pipeline.hands import fit_schedule
 from extractor.pipeline.part_colours import PartColourModels, colour_bins
 from extractor.pipeline.recovered import (
     RecoveredSequence,
@@ -292,6 +293,10 @@ class SequenceExtractor:
         slivers: set[str] = set()  # big enough to judge, too thin to hold others back
         detector = RemovalDetector(rs)
         last = n_frames - 1
+        plan = getattr(self.hands, "plan_fits", None)
+        if plan is not None:  # the hand fits' frames, known now: their motion done ahead
+            plan(fit_schedule(n_frames, s.hand_fit_frames, s.hand_fit_span,
+                              s.hand_refit_every), frame)
         img = frame(last)
         # The last frame shows the finished object; hands are not known yet (the hand model
         # is fitted from the registered footprint), so nothing is excluded here.

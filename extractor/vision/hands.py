@@ -36,7 +36,7 @@ masks are returned at the input size.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -366,6 +366,10 @@ class HandSegmenter:
         self._weak_lut: np.ndarray | None = None
         self._prior_lut = self._make_prior_lut()
         self._seed_lut = self._make_seed_lut()
+        # the motion masks of ``fit`` (a function of the sampled frames alone): None computes
+        # them in ``fit``; a caller that computed them ahead (pipeline.hands) puts its lookup
+        # here, which must return what ``motion_masks`` would
+        self.motion: Callable[[list[np.ndarray]], list[np.ndarray] | None] | None = None
 
     # -- colour handling -----------------------------------------------------------------
     def _make_prior_lut(self) -> np.ndarray:
@@ -452,23 +456,35 @@ class HandSegmenter:
         return hand
 
     # -- model fitting -------------------------------------------------------------------
+    def fit_picks(self, n_frames: int) -> list[int]:
+        """Which of ``n_frames`` frames given to ``fit`` it samples."""
+        pick = np.linspace(0, n_frames - 1, min(n_frames, self.s.max_fit_frames))
+        return [int(i) for i in np.unique(pick.round().astype(int))]
+
+    def fit_smalls(self, frames_rgb: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """The sampled frames at work resolution, as ``fit`` uses them."""
+        return [self._small(frames_rgb[i]) for i in self.fit_picks(len(frames_rgb))]
+
+    def motion_masks(self, smalls: list[np.ndarray]) -> list[np.ndarray] | None:
+        """The moving pixels of ``fit_smalls``' frames (None: too few frames)."""
+        return _moving_masks(smalls, self.s)
+
     def fit(self, frames_rgb: Sequence[np.ndarray],
             object_masks: Sequence[np.ndarray | None] | None = None,
             background_masks: Sequence[np.ndarray | None] | None = None) -> None:
         """Fit S, O and B on (a sample of) a video's frames."""
         if len(frames_rgb) == 0:
             raise ValueError("no frames to fit the hand model on")
-        pick = np.linspace(0, len(frames_rgb) - 1, min(len(frames_rgb), self.s.max_fit_frames))
         samples = []
-        smalls = []
-        for i in np.unique(pick.round().astype(int)):
-            small = self._small(frames_rgb[i])
+        smalls = self.fit_smalls(frames_rgb)
+        for i, small in zip(self.fit_picks(len(frames_rgb)), smalls, strict=True):
             idx = _bin_index(cv2.cvtColor(small, cv2.COLOR_RGB2YCrCb))
             om = self._resize_mask(object_masks[i] if object_masks else None, idx.shape)
             bm = self._resize_mask(background_masks[i] if background_masks else None, idx.shape)
             samples.append((idx, om, bm))
-            smalls.append(small)
-        moving = _moving_masks(smalls, self.s) if self.s.use_motion else None
+        moving = None
+        if self.s.use_motion:
+            moving = (self.motion or self.motion_masks)(smalls)
         near: list[np.ndarray | None] = [None] * len(samples)
         skin = []
         if moving is not None:

@@ -101,7 +101,9 @@ class FrameStore:
         self._prefetch = max(0, int(prefetch))
         self._reader: ThreadPoolExecutor | None = None
         self._ahead: dict[int, Future[np.ndarray]] = {}
-        self._last_read = -2
+        # per reading thread: a thread reading frames here and there (a worker sampling
+        # frames) does not break another's sequential run
+        self._last_read = threading.local()
         self._lock = threading.Lock()  # __getitem__ may be called from several threads
         encoder: ThreadPoolExecutor | None = None
         encoding: deque[tuple[int, Future[bytes]]] = deque()
@@ -185,8 +187,8 @@ class FrameStore:
     def _schedule(self, index: int) -> None:
         """After a read of ``index`` right after its neighbour: decode the next spilled frames
         in that direction ahead; drop what was decoded for frames the reader left behind."""
-        step = index - self._last_read
-        self._last_read = index
+        step = index - getattr(self._last_read, "index", -2)
+        self._last_read.index = index
         if not self._prefetch or step not in (-1, 1):
             return
         want = [j for j in range(index + step, index + step * (self._prefetch + 1), step)

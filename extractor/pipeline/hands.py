@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from extractor.output.labels import Circle, mask_stats
 from extractor.vision.hands import HandSegmenter, HandSettings
 
 
@@ -133,6 +134,56 @@ class VideoHands:
             return np.zeros(frame_bgr.shape[:2], bool)
         m = self.model.segment(cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2RGB), footprint)
         return np.asarray(m.hand | m.tool)
+
+
+class HandsAhead:
+    """The next frame's hand mask, segmented on a worker thread while the backward pass
+    finishes the current frame.
+
+    Frame i's segmentation needs frame i + 1's tracked footprint (the object's predicted
+    silhouette) and the hand model, nothing else the pass computes: once the footprint is
+    known, ``start(i, footprint)`` reads frame i and segments it beside the rest of frame
+    i + 1's work (OpenCV and most of numpy let go of the GIL). ``take(i)`` hands over
+    (frame, mask, mask_stats) of exactly that call, or None when frame i was not started.
+    The caller must not start a frame whose hand model will change before it is segmented
+    (a refit), nor change the footprint array it passed.
+    """
+
+    def __init__(self, segment: Callable[[np.ndarray, np.ndarray | None], np.ndarray],
+                 frame: Callable[[int], np.ndarray]) -> None:
+        self.segment, self.frame = segment, frame
+        self._pool: ThreadPoolExecutor | None = None
+        self._job: tuple[int, Future[tuple[np.ndarray, np.ndarray,
+                                           tuple[int, Circle | None]]]] | None = None
+
+    def _run(self, i: int, footprint: np.ndarray | None
+             ) -> tuple[np.ndarray, np.ndarray, tuple[int, Circle | None]]:
+        img = self.frame(i)
+        hands = self.segment(img, footprint)
+        return img, hands, mask_stats(hands)
+
+    def start(self, i: int, footprint: np.ndarray | None) -> None:
+        if self._job is not None:
+            self._job[1].cancel()
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="hands-ahead")
+        self._job = (i, self._pool.submit(self._run, i, footprint))
+
+    def take(self, i: int) -> tuple[np.ndarray, np.ndarray, tuple[int, Circle | None]] | None:
+        job, self._job = self._job, None
+        if job is None or job[0] != i:
+            if job is not None:
+                job[1].cancel()
+            return None
+        return job[1].result()
+
+    def close(self) -> None:
+        if self._job is not None:
+            self._job[1].cancel()
+            self._job = None
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
 
 
 def fit_schedule(n_frames: int, fit_frames: int, fit_span: int, refit_every: int

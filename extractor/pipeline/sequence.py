@@ -37,7 +37,7 @@ from extractor.output.labels import Circle, mask_stats
 from extractor.pipeline.colours import colour_agreement
 from extractor.pipeline.fall_time import fall_frame, place_by_fall
 from extractor.pipeline.gl_masks import GLMaskRenderer, PartIndexRenderer
-from extractor.pipeline.hands import fit_schedule
+from extractor.pipeline.hands import HandsAhead, fit_schedule
 from extractor.pipeline.part_colours import PartColourModels, colour_bins
 from extractor.pipeline.recovered import (
     RecoveredSequence,
@@ -339,17 +339,22 @@ class SequenceExtractor:
         fast = replace(slow, scales_px=s.confident_scales_px)
         full_model = self._model_of(frozenset(present))
         footprint = self.masks(full_model, pose, self.k).astype(bool)
+        ahead = HandsAhead(self._segment_hands, frame)  # the next frame's hands, segmented
         for done, i in enumerate(range(last, -1, -1)):
             if not present:
                 break
-            img = frame(i)
+            got = ahead.take(i)
+            img = frame(i) if got is None else got[0]
             if s.hand_refit_every and done and done % s.hand_refit_every == 0:
                 seen = sorted(poses)
                 pick = [seen[j] for j in np.unique(np.linspace(
                     0, len(seen) - 1, s.hand_fit_frames).round().astype(int))]
                 self._fit_hands(frame, pick, poses, present)
-            hands = self._segment_hands(img, footprint)
-            hand_stats[i] = mask_stats(hands)  # the labels' action mask and hand circle
+            if got is None:
+                hands = self._segment_hands(img, footprint)
+                hand_stats[i] = mask_stats(hands)  # the labels' action mask and hand circle
+            else:
+                hands, hand_stats[i] = got[1], got[2]
             full = self._model_of(frozenset(present))
             # what holds parts back: the parts that can be judged (a small or hidden part
             # would be seen leaving only through the graph); free: what could leave now,
@@ -439,6 +444,8 @@ class SequenceExtractor:
             small_hands = hands[::d, ::d][:part_index.shape[0], :part_index.shape[1]]
             footprint = cv2.resize((part_index >= 0).astype(np.uint8), (img.shape[1],
                                    img.shape[0]), interpolation=cv2.INTER_NEAREST) > 0
+            if i > 0 and not (s.hand_refit_every and (done + 1) % s.hand_refit_every == 0):
+                ahead.start(i - 1, footprint)  # beside the rest of this frame (no refit next)
             small = cv2.resize(img, (self.ks.width, self.ks.height),
                                interpolation=cv2.INTER_NEAREST)
             bins = colour_bins(small, self.colours.bits)
@@ -621,6 +628,7 @@ class SequenceExtractor:
                         colourless.discard(q)
             if progress is not None:
                 progress(done + 1, n_frames)
+        ahead.close()
         # Frames before the first part arrived show no object: the camera pose is carried on
         # from the last tracked frame with confidence 0 (the poses cover every frame).
         for f in range(min(poses) - 1, -1, -1):

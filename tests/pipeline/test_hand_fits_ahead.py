@@ -87,3 +87,35 @@ def test_schedule_is_the_frames_the_pass_fits_on() -> None:
                     0, len(seen) - 1, fit_frames).round().astype(int))])
             poses[i] = None
         assert fit_schedule(n_frames, fit_frames, span, every) == want
+
+
+def test_hands_ahead_hands_over_exactly_the_frame_it_started() -> None:
+    from extractor.output.labels import mask_stats
+    from extractor.pipeline.hands import HandsAhead
+
+    frames, prints = _frames(8)
+    seg = VideoHands()
+    seg.fit(frames[:6], prints[:6])
+    reads: list[int] = []
+
+    def frame(i: int) -> np.ndarray:
+        reads.append(i)
+        return frames[i]
+
+    ahead = HandsAhead(seg, frame)
+    try:
+        assert ahead.take(7) is None  # nothing started
+        for i in (6, 5, 4):
+            ahead.start(i, prints[i + 1])
+            got = ahead.take(i)
+            assert got is not None
+            img, hands, stats = got
+            assert img is frames[i]
+            want = seg(frames[i], prints[i + 1])
+            assert np.array_equal(hands, want) and stats == mask_stats(want)
+        ahead.start(3, prints[4])
+        assert ahead.take(2) is None  # another frame: not handed over, and dropped
+        assert ahead.take(3) is None
+        assert reads == [6, 5, 4, 3] or reads == [6, 5, 4]  # frame 3 read unless cancelled
+    finally:
+        ahead.close()

@@ -12,6 +12,7 @@ import re
 import tempfile
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,6 +53,7 @@ from player.package import SourceVideo
 
 EXTRACTOR_VERSION = "0.1.0"
 _RIM = np.ones((5, 5), np.uint8)
+_BOX_CORNERS = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], bool)
 
 
 @dataclass(frozen=True)
@@ -117,6 +119,13 @@ class _PoseRenderer:
         # the labels read only the part index: the same pixels at about a third of the time
         # on llvmpipe (gl_masks.PartIndexRenderer)
         self.index_r = PartIndexRenderer(ctx, meshes, k.width, k.height)
+        # each part's bounding box (8 corners, model frame, as the GL vertices), for
+        # ``covering``
+        self._slot = {p: i for i, p in enumerate(self.ids)}
+        self._corners = np.stack([
+            np.where(_BOX_CORNERS, v.max(0), v.min(0)) if len(v) else np.zeros((8, 3))
+            for v in (np.asarray(m.vertices, np.float32).reshape(-1, 3).astype(np.float64)
+                      for m in meshes)])
 
     def render(self, pose: np.ndarray, visible: set[str]) -> tuple[np.ndarray, np.ndarray]:
         self.r.draw(self.k, pose, visible=np.array([p in visible for p in self.ids]),
@@ -131,6 +140,32 @@ class _PoseRenderer:
         out = self.index_r.read()
         assert out.part_index is not None
         return out.part_index
+
+    def covering(self, pose: np.ndarray, shown: set[str], target: set[str]) -> set[str]:
+        """The parts of ``shown`` that can cover a pixel of a ``target`` part at ``pose``:
+        those whose projected bounding box (2 px wider than the fill rule reaches) meets
+        the targets'. At the targets' pixels an index render of only these equals one of
+        all of ``shown`` (a pixel shows the nearest part drawn there, and a part draws only
+        inside its projected box), at a fraction of the vertex work. All of ``shown`` when a
+        box corner is not in front of the camera (its projection would not bound the part).
+        """
+        order = sorted(shown, key=self._slot.__getitem__)
+        is_target = np.array([p in target for p in order])
+        if not is_target.any():
+            return set(shown)
+        T = np.asarray(pose, np.float64)
+        pc = self._corners[[self._slot[p] for p in order]] @ T[:3, :3].T + T[:3, 3]
+        z = pc[..., 2]
+        if not np.isfinite(pc).all() or float(z.min()) <= 1e-6:
+            return set(shown)
+        u = self.k.fx * pc[..., 0] / z + self.k.cx
+        v = self.k.fy * pc[..., 1] / z + self.k.cy
+        u0, u1 = u.min(1) - 2.0, u.max(1) + 2.0
+        v0, v1 = v.min(1) - 2.0, v.max(1) + 2.0
+        t_u0, t_u1 = u0[is_target].min(), u1[is_target].max()
+        t_v0, t_v1 = v0[is_target].min(), v1[is_target].max()
+        meets = (u0 <= t_u1) & (u1 >= t_u0) & (v0 <= t_v1) & (v1 >= t_v0)
+        return {p for p, m in zip(order, meets, strict=True) if m}
 
     def release(self) -> None:
         self.r.release()
@@ -198,17 +233,27 @@ def extract(video: Path, model_path: Path, out: Path, opts: ExtractOptions | Non
     opts = opts or ExtractOptions()
     report = ExtractReport(None, None, {})
     prog = _quiet_progress if opts.quiet else stderr_progress
+    # the video is decoded on a worker while the model loads and its graph is built (the
+    # decode needs nothing of them); "decode video" is then the part of it left to wait for
+    decoder = ThreadPoolExecutor(1, thread_name_prefix="decode")
+    decoding = decoder.submit(FrameStore, video, work_width=opts.work_width,
+                              progress=prog("decode video"))
+    decoder.shutdown(wait=False)
     ctx = moderngl.create_standalone_context(backend="egl", require=330)  # type: ignore[arg-type]
     try:
-        with _stage(report, "model + graph"):
-            model = load_model(model_path)
-            graph: AssemblyGraph = build_graph(model, ctx)
-            # build_graph enters and leaves the context (``with ctx``), which leaves no
-            # context current afterwards: make ours current again for everything below
-            ctx.__enter__()
-            plan: Plan = plan_disassembly(graph)
+        try:
+            with _stage(report, "model + graph"):
+                model = load_model(model_path)
+                graph: AssemblyGraph = build_graph(model, ctx)
+                # build_graph enters and leaves the context (``with ctx``), which leaves no
+                # context current afterwards: make ours current again for everything below
+                ctx.__enter__()
+                plan: Plan = plan_disassembly(graph)
+        except BaseException:
+            decoding.add_done_callback(_close_store)  # the model's error is the one raised
+            raise
         with _stage(report, "decode video"):
-            store = FrameStore(video, work_width=opts.work_width, progress=prog("decode video"))
+            store = decoding.result()
         try:
             info = store.info
             report.video_duration_s = info.duration_s
@@ -261,6 +306,11 @@ def _quiet_progress(label: str) -> None:
     return None
 
 
+def _close_store(decoding: Future[FrameStore]) -> None:
+    if not decoding.cancelled() and decoding.exception() is None:
+        decoding.result().close()
+
+
 def _settings_json(opts: ExtractOptions) -> dict[str, object]:
     s = opts.sequence
     r = s.removal
@@ -284,6 +334,40 @@ def _outputs(model: AssemblyModel, graph: AssemblyGraph, plan: Plan, seq: Recove
     motions = step_animations(graph, [s.parts for s in seq.steps], plan)
     steps: list[StepOutput] = []
     tmp = Path(tempfile.mkdtemp(prefix="stepmirror-clips-"))
+    # the texture's views first: its atlases are baked on a worker while the labels are cut
+    # (the two read the same sequence and frames, and write nothing the other reads)
+    report.timings_s.setdefault("labels", 0.0)  # the summary keeps the stages' order
+    pool = ThreadPoolExecutor(1, thread_name_prefix="texture-finish")
+    with _stage(report, "texture"):
+        views = _texture_views(seq, opts.texture_views, opts.sequence.removal.t_track)
+        report.texture_views = list(views)
+        base = part_colours(Path(model.source) if model.source else Path(), list(model.ids))
+        unwrapped = [unwrap_part(p.id, p.mesh, base[p.id], opts.texture_px) for p in model.parts]
+        baker = TextureBaker(unwrapped)
+        bar = prog("texture")
+        shots = []  # per view what the baker needs; the renders are GL: this thread's
+        for j, f in enumerate(views):
+            present = {p for p, at in placed_at.items() if at <= f}
+            pidx, depth = renderer.render(seq.poses[f], present)
+            img = cv2.cvtColor(store[f], cv2.COLOR_BGR2RGB)
+            # a few pixels either side of every part's outline: a pose off by a pixel or two
+            # would paint the table, or the neighbouring part, onto the part's rim there
+            lab = pidx.astype(np.float32)
+            rim = cv2.dilate(lab, _RIM) != cv2.erode(lab, _RIM)
+            excl = hands(store[f], depth > 0) | rim
+            shots.append((img, seq.poses[f], depth, excl,
+                          [p.id in present for p in model.parts]))
+            if callable(bar):
+                bar(j + 1, len(views))
+
+        def bake() -> list[np.ndarray]:
+            for img, pose, depth, excl, shown in shots:  # in the views' order, as before
+                baker.add_view(img, k, pose, depth, exclude=excl, present=shown)
+            return baker.finish()
+
+        # the votes (numpy) and the inpainting (OpenCV) run beside the labels' renders
+        finishing = pool.submit(bake)
+        pool.shutdown(wait=False)  # its one worker ends after this job
     with _stage(report, "labels"):
         for n, (s, mot) in enumerate(zip(seq.steps, motions, strict=True)):
             direction, dist = main_motion(mot)
@@ -304,7 +388,11 @@ def _outputs(model: AssemblyModel, graph: AssemblyGraph, plan: Plan, seq: Recove
                         bits = np.unpackbits(packed.pop(f), count=k.width * k.height)
                         m = bits.reshape(k.height, k.width).astype(bool)
                     else:
-                        m = np.isin(renderer.index(seq.poses[f], before), ids)
+                        pose = seq.poses[f]
+                        # only what can hide the step's parts is drawn (the same pixels
+                        # of them: _PoseRenderer.covering)
+                        m = np.isin(renderer.index(pose, renderer.covering(
+                            pose, before, set(s.parts))), ids)
                     if not m.any():  # hidden behind earlier parts: show where it goes
                         m = renderer.index(seq.poses[f], set(s.parts)) >= 0
                     return m
@@ -333,27 +421,7 @@ def _outputs(model: AssemblyModel, graph: AssemblyGraph, plan: Plan, seq: Recove
             steps.append(StepOutput(_title_of([names[p] for p in s.parts]), s.parts, direction,
                                     dist, 1.6, per, label))
     with _stage(report, "texture"):
-        views = _texture_views(seq, opts.texture_views, opts.sequence.removal.t_track)
-        report.texture_views = list(views)
-        base = part_colours(Path(model.source) if model.source else Path(), list(model.ids))
-        unwrapped = [unwrap_part(p.id, p.mesh, base[p.id], opts.texture_px) for p in model.parts]
-        baker = TextureBaker(unwrapped)
-        bar = prog("texture")
-        for j, f in enumerate(views):
-            present = {p for p, at in placed_at.items() if at <= f}
-            pidx, depth = renderer.render(seq.poses[f], present)
-            img = cv2.cvtColor(store[f], cv2.COLOR_BGR2RGB)
-            # a few pixels either side of every part's outline: a pose off by a pixel or two
-            # would paint the table, or the neighbouring part, onto the part's rim there
-            lab = pidx.astype(np.float32)
-            rim = cv2.dilate(lab, _RIM) != cv2.erode(lab, _RIM)
-            excl = hands(store[f], depth > 0) | rim
-            baker.add_view(img, k, seq.poses[f], depth, exclude=excl,
-                           present=[p.id in present for p in model.parts])
-            if callable(bar):
-                bar(j + 1, len(views))
-        atlases = baker.finish()
-        coverage = baker.coverage()
+        atlases, coverage = finishing.result(), baker.coverage()
     diag = model.diagonal_m
     textures = {}
     parts = []

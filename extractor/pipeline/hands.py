@@ -93,8 +93,16 @@ class VideoHands:
     def _background(self, footprint: np.ndarray) -> np.ndarray:
         h, w = footprint.shape
         r = max(2, int(self.s.background_margin_share * float(np.hypot(h, w))))
-        grown = cv2.dilate(footprint.astype(np.uint8), cv2.getStructuringElement(
-            cv2.MORPH_ELLIPSE, (2 * r + 1,) * 2))
+        fp = footprint.astype(np.uint8)
+        grown = np.zeros_like(fp)
+        rows, cols = np.flatnonzero(fp.any(axis=1)), np.flatnonzero(fp.any(axis=0))
+        if rows.size:
+            # only the footprint's box grown by r can change (the kernel reaches r; outside
+            # the image counts as empty either way): dilating that crop gives the same mask
+            y0, y1 = max(0, rows[0] - r), min(h, rows[-1] + r + 1)
+            x0, x1 = max(0, cols[0] - r), min(w, cols[-1] + r + 1)
+            grown[y0:y1, x0:x1] = cv2.dilate(fp[y0:y1, x0:x1], cv2.getStructuringElement(
+                cv2.MORPH_ELLIPSE, (2 * r + 1,) * 2))
         return np.asarray(grown == 0)
 
     def fit(self, frames_bgr: Sequence[np.ndarray],

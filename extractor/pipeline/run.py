@@ -252,6 +252,9 @@ def extract(video: Path, model_path: Path, out: Path, opts: ExtractOptions | Non
         except BaseException:
             decoding.add_done_callback(_close_store)  # the model's error is the one raised
             raise
+        # the texture's charts (xatlas lets go of the GIL) are unwrapped on a worker during
+        # the pass: they depend on the model alone
+        unwrapping = _unwrap_beside(model, opts.texture_px)
         with _stage(report, "decode video"):
             store = decoding.result()
         try:
@@ -278,7 +281,7 @@ def extract(video: Path, model_path: Path, out: Path, opts: ExtractOptions | Non
             renderer = _PoseRenderer(ctx, model, k)
             try:
                 steps, parts, textures = _outputs(model, graph, plan, seq, store, k, renderer,
-                                                  opts, report, prog, hands)
+                                                  opts, report, prog, hands, unwrapping)
             finally:
                 renderer.release()
             with _stage(report, "package"):
@@ -306,6 +309,17 @@ def _quiet_progress(label: str) -> None:
     return None
 
 
+def _unwrap_beside(model: AssemblyModel, texture_px: int) -> Future[list[UnwrappedPart]]:
+    """Every part's texture chart (output.texture.unwrap_part), computed on a worker."""
+    base = part_colours(Path(model.source) if model.source else Path(), list(model.ids))
+    pool = ThreadPoolExecutor(1, thread_name_prefix="unwrap")
+    try:
+        return pool.submit(lambda: [unwrap_part(p.id, p.mesh, base[p.id], texture_px)
+                                    for p in model.parts])
+    finally:
+        pool.shutdown(wait=False)  # its one worker ends after this job
+
+
 def _close_store(decoding: Future[FrameStore]) -> None:
     if not decoding.cancelled() and decoding.exception() is None:
         decoding.result().close()
@@ -325,7 +339,7 @@ def _settings_json(opts: ExtractOptions) -> dict[str, object]:
 def _outputs(model: AssemblyModel, graph: AssemblyGraph, plan: Plan, seq: RecoveredSequence,
              store: FrameStore, k: Intrinsics, renderer: _PoseRenderer, opts: ExtractOptions,
              report: ExtractReport, prog: Callable[[str], object],
-             hands: VideoHands
+             hands: VideoHands, unwrapping: Future[list[UnwrappedPart]] | None = None
              ) -> tuple[list[StepOutput], list[PartOutput], dict[str, tuple[UnwrappedPart,
                                                                            np.ndarray]]]:
     info = store.info
@@ -342,7 +356,7 @@ def _outputs(model: AssemblyModel, graph: AssemblyGraph, plan: Plan, seq: Recove
         views = _texture_views(seq, opts.texture_views, opts.sequence.removal.t_track)
         report.texture_views = list(views)
         base = part_colours(Path(model.source) if model.source else Path(), list(model.ids))
-        unwrapped = [unwrap_part(p.id, p.mesh, base[p.id], opts.texture_px) for p in model.parts]
+        unwrapped = (unwrapping or _unwrap_beside(model, opts.texture_px)).result()
         baker = TextureBaker(unwrapped)
         bar = prog("texture")
         shots = []  # per view what the baker needs; the renders are GL: this thread's

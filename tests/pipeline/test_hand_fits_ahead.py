@@ -119,3 +119,20 @@ def test_hands_ahead_hands_over_exactly_the_frame_it_started() -> None:
         assert reads == [6, 5, 4, 3] or reads == [6, 5, 4]  # frame 3 read unless cancelled
     finally:
         ahead.close()
+
+
+def test_background_from_the_footprints_box_equals_the_whole_frame_dilation() -> None:
+    hands = VideoHands()
+    rng = np.random.default_rng(4)
+    h, w = 180, 320
+    r = max(2, int(hands.s.background_margin_share * float(np.hypot(h, w))))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1,) * 2)
+    for i in range(30):
+        fp = np.zeros((h, w), bool)
+        if i:  # blobs anywhere, touching edges and corners too; the first is empty
+            for _ in range(int(rng.integers(1, 4))):
+                y, x = int(rng.integers(-20, h)), int(rng.integers(-20, w))
+                dy, dx = int(rng.integers(1, 60)), int(rng.integers(1, 80))
+                fp[max(0, y):y + dy, max(0, x):x + dx] = True
+        want = cv2.dilate(fp.astype(np.uint8), kernel) == 0
+        assert np.array_equal(hands._background(fp), want), i

@@ -180,8 +180,8 @@ class HandsAhead:
     def take(self, i: int) -> tuple[np.ndarray, np.ndarray, tuple[int, Circle | None]] | None:
         job, self._job = self._job, None
         if job is None or job[0] != i:
-            if job is not None:
-                job[1].cancel()
+            if job is not None and not job[1].cancel():
+                job[1].exception()  # let it end: the caller segments next, never two at once
             return None
         return job[1].result()
 

@@ -114,7 +114,10 @@ class SequenceSettings:
 
 
 class SequenceExtractor:
-    """Runs the backward pass over frames served by ``frame(i)`` (BGR, working size)."""
+    """Runs the backward pass over frames served by ``frame(i)`` (BGR, working size).
+
+    ``frame`` is also called from worker threads (hand masks and the hand fits' motion are
+    computed ahead, pipeline.hands): it must be thread-safe, as FrameStore's reads are."""
 
     def __init__(self, model: AssemblyModel, graph: AssemblyGraph, k: Intrinsics,
                  ctx: moderngl.Context, hands: HandSegmenter,

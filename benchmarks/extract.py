@@ -74,7 +74,10 @@ class Breakdown:
 
     # (module, attribute path, label), patched where the caller looks the name up; the hand
     # segmenter is counted separately while the backward pass runs and after it (labels and
-    # texture segment the frames they use again)
+    # texture segment the frames they use again). Some pieces run on worker threads beside
+    # the main one, so their times overlap others' and the stages': the pass's hand
+    # segmentation (pipeline.hands.HandsAhead), texture add_view and inpaint (beside the
+    # labels) and unwrap (during the pass)
     TARGETS = (
         ("extractor.pipeline.sequence", "SequenceExtractor._register_now", "registration"),
         ("extractor.pipeline.sequence", "SequenceExtractor._fit_hands", "hand-model fits"),

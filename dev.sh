@@ -41,13 +41,16 @@ setup_python() {
     say "creating .venv"
     python3 -m venv "$VENV"
   fi
-  # Reinstall only when the dependency list changed since the last install.
+  # Reinstall only when the dependency list or the pinned versions changed since the last
+  # install. constraints.txt pins every package to the versions the suite last passed with:
+  # the registry moves on between runs (OpenCV 4.13 changed the hand segmentation's recall,
+  # manifold3d 4 and trimesh 5 their APIs), and CI must test what was tested here.
   local stamp="$VENV/.stepmirror-deps" want
-  want=$(sha256sum pyproject.toml | cut -d' ' -f1)
+  want=$(cat pyproject.toml constraints.txt | sha256sum | cut -d' ' -f1)
   if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     say "installing Python dependencies into .venv"
     "$PY" -m pip install -q --upgrade pip 2>&1 | grep -v "is ignored" || true
-    "$PY" -m pip install -q -e ".[dev]" 2>&1 | grep -vE "is ignored|^\s*!!|WheelFile|with strategy" || true
+    "$PY" -m pip install -q -c constraints.txt -e ".[dev]" 2>&1 | grep -vE "is ignored|^\s*!!|WheelFile|with strategy" || true
     "$PY" -c "import player, extractor, devices, moderngl, PySide6, trimesh, cv2, mcap" \
       || { say "Python dependencies failed to install"; exit 1; }
     echo "$want" > "$stamp"

@@ -198,7 +198,7 @@ def _load_gltf(path: Path) -> list[tuple[str, trimesh.Trimesh]]:
         if not isinstance(geom, trimesh.Trimesh):
             continue
         m = geom.copy()
-        m.apply_transform(transform)
+        m.apply_transform(np.asarray(transform, np.float64))
         by_node.setdefault(str(node), []).append(m)
     order = _gltf_node_order(path)
     out = []

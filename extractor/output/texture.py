@@ -194,7 +194,7 @@ class TextureBaker:
 
     def finish(self) -> list[np.ndarray]:
         """One (S, S, 3) uint8 RGB atlas per part, holes inpainted."""
-        out = []
+        out: list[np.ndarray] = []
         for part, acc, w in zip(self.parts, self._acc, self._w, strict=True):
             s = part.size_px
             tex = np.zeros((s, s, 3), np.uint8)

@@ -64,6 +64,7 @@ def object_colour_mask(frame_bgr: np.ndarray, colours: list[tuple[float, float, 
     m = cv2.morphologyEx(m, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
     m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, np.ones((9, 9), np.uint8))
     count, labels, stats, _ = cv2.connectedComponentsWithStats(m)
+    labels = np.asarray(labels, np.int32)  # int32 already (no copy); typed for mypy
     if count <= 1:
         return None
     keep = stats[:, cv2.CC_STAT_AREA] >= max(30, 0.1 * stats[1:, cv2.CC_STAT_AREA].max())

@@ -139,6 +139,7 @@ def _channel_medians(img: np.ndarray) -> np.ndarray:
     out = np.empty(c, np.float64)
     flat = img.reshape(-1, c)
     for ch in range(c):
+        hist: np.ndarray
         if n < _HIST_EXACT_MAX_PX:
             hist = cv2.calcHist([img], [ch], None, [256], [0, 256]).ravel()
         else:
@@ -254,7 +255,7 @@ def _link_homographies(greys: list[np.ndarray], n_features: int,
     # RANSAC draws on OpenCV's global random state: a fixed seed makes a fit repeatable
     cv2.setRNGSeed(0)
     orb = cv2.ORB.create(n_features, fastThreshold=10)
-    feats = [orb.detectAndCompute(g, None) for g in greys]
+    feats = [orb.detectAndCompute(g, None) for g in greys]  # type: ignore[call-overload]
     bf = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
     out: list[_Link | None] = []
     for k in range(len(greys) - 1):
@@ -416,6 +417,7 @@ class HandSegmenter:
         m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, cv2.getStructuringElement(
             cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
         n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+        labels = np.asarray(labels, np.int32)  # int32 already (no copy); typed for mypy
         if n <= 1:
             return np.zeros(mask.shape, bool)
         keep = np.zeros(n, bool)
@@ -500,9 +502,9 @@ class HandSegmenter:
                 if object_masks else np.zeros(N_BINS)
         first = True
         for _ in range(max(1, self.s.em_rounds)):
-            s_c = np.zeros(N_BINS)
-            o_c = np.zeros(N_BINS)
-            b_c = np.zeros(N_BINS)
+            s_c: np.ndarray = np.zeros(N_BINS)
+            o_c: np.ndarray = np.zeros(N_BINS)
+            b_c: np.ndarray = np.zeros(N_BINS)
             for (idx, om, bm), sk, nr in zip(samples, skin, near, strict=True):
                 s_c += np.bincount(idx[sk], minlength=N_BINS)
                 keep = ~sk if nr is None else ~(sk | nr)  # moving non-skin: a tool, unknown
@@ -634,6 +636,7 @@ class HandSegmenter:
                 cv2.MORPH_ELLIPSE, (2 * self.s.tool_reach_px + 1,) * 2)).astype(bool)
             n, labels, stats, _ = cv2.connectedComponentsWithStats(
                 np.asarray(other, np.uint8), connectivity=8)
+            labels = np.asarray(labels, np.int32)  # int32 already (no copy); typed for mypy
             if n > 1:
                 touching = np.zeros(n, bool)
                 touching |= np.bincount(labels[near & other], minlength=n) > 0

@@ -748,8 +748,8 @@ def pose_from_descriptors(frame_bgr: np.ndarray, desc: Descriptors, k: Intrinsic
         return None
     img = np.array([kps[m.queryIdx].pt for m in good], np.float64)
     obj = desc.points_model[[m.trainIdx for m in good]].astype(np.float64)
-    ok, rvec, tvec, inliers = cv2.solvePnPRansac(obj, img, k.K, None, iterationsCount=500,
-                                                 reprojectionError=6.0, confidence=0.99)
+    ok, rvec, tvec, inliers = cv2.solvePnPRansac(  # type: ignore[call-overload]
+        obj, img, k.K, None, iterationsCount=500, reprojectionError=6.0, confidence=0.99)
     if not ok or inliers is None or len(inliers) < min_inliers:
         return None
     T = np.eye(4)

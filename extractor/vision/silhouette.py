@@ -142,8 +142,8 @@ def _front_facing(model: RigidModel, T_cam_model: np.ndarray) -> np.ndarray:
 
 def _fill(img: np.ndarray, tri_px: np.ndarray, value: int | tuple[int, ...]) -> None:
     pts = np.round(tri_px * (1 << _SHIFT)).astype(np.int32)
-    for p in pts:
-        cv2.fillConvexPoly(img, p, value, cv2.LINE_8, _SHIFT)
+    for j in range(len(pts)):
+        cv2.fillConvexPoly(img, pts[j], value, cv2.LINE_8, _SHIFT)
 
 
 def render_mask(model: RigidModel, T_cam_model: np.ndarray, k: Intrinsics,
@@ -259,7 +259,7 @@ def sample_contour(model: RigidModel, T_cam_model: np.ndarray, k: Intrinsics, n_
         kept = _contour_candidates(model, sil, ua, ub, seg, cum, total, mask,
                                    int(min(60, 3 * factor) * n_points), rng_offset)
     p_model, uv, n = kept
-    idx = np.arange(len(p_model))
+    idx: np.ndarray = np.arange(len(p_model))
     if len(idx) > n_points:
         idx = idx[np.linspace(0, len(idx) - 1, n_points).round().astype(np.int64)]
     return ContourSamples(p_model[idx], uv[idx], n[idx], mask)

@@ -38,24 +38,62 @@ def gl_context():  # type: ignore[no-untyped-def]
         if os.environ.get("CI"):
             raise
         pytest.skip(f"no EGL context here: {exc}")
+    _EGL_SHARED["handle"] = _egl_current_context()  # current once created
     yield ctx
     ctx.release()
+
+
+_EGL_SHARED: dict[str, int | None] = {}
+
+
+def _egl_current_context() -> int | None:
+    """EGL's current context on this thread (0: none), or None when EGL cannot be asked."""
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("EGL")
+    if name is None:
+        return None
+    egl = ctypes.CDLL(name)
+    egl.eglGetCurrentContext.restype = ctypes.c_void_p
+    return int(egl.eglGetCurrentContext() or 0)
+
+
+def _make_current(ctx) -> None:  # type: ignore[no-untyped-def]
+    """Make the shared context current again if code under test left another one current.
+
+    Code under test creates and releases its own standalone contexts (headless screenshots,
+    the assembly graph's blocker); a released context stays current (EGL defers its deletion
+    until it is not) and would take the GL calls -- and the objects -- meant for the shared
+    one. Without EGL to ask, the error read raising (no context current) is the cue.
+    """
+    import moderngl
+
+    current = _egl_current_context()
+    if current is None:
+        try:
+            _ = ctx.error
+            return
+        except moderngl.Error:
+            pass
+    elif current == _EGL_SHARED.get("handle"):
+        return
+    ctx.__enter__()
+
+
+@pytest.fixture(scope="session")
+def gl_make_current(gl_context):  # type: ignore[no-untyped-def]
+    """For session fixtures that create GL objects: call before creating them."""
+    return lambda: _make_current(gl_context)
 
 
 @pytest.fixture
 def gl(gl_context):  # type: ignore[no-untyped-def]
     """The session GL context; the test fails if it leaves a GL error."""
-    import moderngl
-
+    _make_current(gl_context)
     # Reading the error clears it: a test that left one has failed at its own teardown, so
-    # the next test starts clean instead of inheriting the blame. Code under test may have
-    # created and released its own standalone context (headless screenshots do), leaving no
-    # context current: then make the shared one current again.
-    try:
-        _ = gl_context.error
-    except moderngl.Error:
-        gl_context.__enter__()
-        _ = gl_context.error
+    # the next test starts clean instead of inheriting the blame.
+    _ = gl_context.error
     yield gl_context
     err = gl_context.error
     assert err == "GL_NO_ERROR", f"test left a GL error: {err}"

@@ -26,9 +26,11 @@ def toy(toy_package: Path) -> LoadedTutorial:
 
 
 @pytest.fixture(scope="session")
-def session_renderer(gl_context: Any, toy: LoadedTutorial) -> Iterator[Any]:
+def session_renderer(gl_context: Any, gl_make_current: Any, toy: LoadedTutorial
+                     ) -> Iterator[Any]:
     from player.render.renderer import Renderer
 
+    gl_make_current()  # its objects must be the shared context's
     r = Renderer(gl_context, toy)
     yield r
     r.release()

@@ -1,7 +1,7 @@
 """The whole extraction on synthetic videos with known truth (issues 7 and 8).
 
-    .venv/bin/python benchmarks/extract.py [--car-dir DIR] [--no-car] [--seeds 11 12]
-                                           [--keep DIR]
+    .venv/bin/python benchmarks/extract.py [--car-dir DIR | --car-seeds 1 2 3 7] [--no-car]
+                                           [--seeds 11 12] [--keep DIR]
 
 Per video (the four-part model of tests/pipeline at several seeds and difficulties, and the
 34-part toy car of assets/; the tests use seed 5, so the seeds reported here were never
@@ -319,6 +319,10 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, nargs="*", default=[11, 12])
     ap.add_argument("--car-dir", type=Path, help="an existing synth video of the car")
     ap.add_argument("--car-seed", type=int, default=1)
+    ap.add_argument("--car-seeds", type=int, nargs="*",
+                    help="several car videos, e.g. 1 2 3 7 (--car-seed's one by default); "
+                         "seed 1 is the bundled sample's, the others were never tuned on "
+                         "unless the notes say so")
     ap.add_argument("--no-car", action="store_true")
     ap.add_argument("--keep", type=Path, help="keep videos and packages here")
     ap.add_argument("--breakdown", action="store_true",
@@ -337,13 +341,16 @@ def main() -> int:
             if not (d / "truth.json").is_file():
                 generate(small, d, SynthSettings(seed=seed, difficulty=diff))
             runs.append((d.name, small, d))
-    if not args.no_car:
-        d = args.car_dir or root / f"car-follow-{args.car_seed}"
+    car_dirs = [] if args.no_car else (
+        [args.car_dir] if args.car_dir else
+        [root / f"car-follow-{s}" for s in (args.car_seeds or [args.car_seed])])
+    for d in car_dirs:
         if not (d / "truth.json").is_file():
             # filmed like the bundled sample: in the author's order (parts.json), so the
             # truth's steps are the author's, by a camera that turns to show each step
-            generate(CAR, d, SynthSettings(seed=args.car_seed, difficulty="easy",
-                                           plan="stated", camera="follow"))
+            seed = int(d.name.rsplit("-", 1)[1])
+            generate(CAR, d, SynthSettings(seed=seed, difficulty="easy", plan="stated",
+                                           camera="follow"))
         runs.append((f"car-{d.name}", CAR, d))
     results = []
     for name, model_path, d in runs:
@@ -365,7 +372,8 @@ def main() -> int:
     accs = [float(r["step_accuracy"]) for r in results]  # type: ignore[arg-type]
     right = float(np.dot(accs, sizes))
     print(f"suite: {right / max(steps, 1):.1%} of {steps} steps in the right position; "
-          f"{sum(bool(r['exact']) for r in results)}/{len(results)} videos exact")
+          f"{sum(bool(r['exact']) for r in results)}/{len(results)} videos exact; "
+          f"median Kendall tau {np.median([r['kendall_tau'] for r in results]):.3f}")
     _stage_table(results)
     return 0
 

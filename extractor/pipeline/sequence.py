@@ -24,7 +24,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import cv2
 import moderngl
@@ -33,31 +33,26 @@ from scipy import ndimage
 
 from extractor.geometry.graph import AssemblyGraph
 from extractor.geometry.model import AssemblyModel
-from extractor.output.labels import Circle, mask_stats
+from extractor.pipeline.backward_pass import BackwardPass
 from extractor.pipeline.colours import colour_agreement
-from extractor.pipeline.fall_time import fall_frame, free_from, place_by_fall, retime_late
 from extractor.pipeline.gl_masks import GLMaskRenderer, PartIndexRenderer
-from extractor.pipeline.hands import HandsAhead, fit_schedule
-from extractor.pipeline.part_colours import PartColourModels, colour_bins, may_learn
+from extractor.pipeline.hands import fit_schedule
+from extractor.pipeline.part_colours import PartColourModels
+from extractor.pipeline.pass_state import PartStats, PassState
 from extractor.pipeline.recovered import (
     RecoveredSequence,
     RecoveredStep,
     TrackingLostError,
-    assemble_steps,
     merge_by_plan,
-    removal_onset,
 )
-from extractor.pipeline.regions import bboxes_px, grounded_blockers, hand_near_box, hands_near
+from extractor.pipeline.regions import grounded_blockers
 from extractor.pipeline.register import FirstPose, register_first
 from extractor.render.renderer import Light, MeshPart, PartRenderer
 from extractor.vision.camera import Intrinsics
-from extractor.vision.inference import infer_hidden_removals, is_free
 from extractor.vision.registration import Registrar, RegistrationError
 from extractor.vision.removal import (
-    PartObservation,
     RemovalDetector,
     RemovalSettings,
-    Verdict,
 )
 from extractor.vision.silhouette import RigidModel, rigid_model_from_parts
 from extractor.vision.tracker import RegionTracker, TrackerSettings
@@ -246,8 +241,7 @@ class SequenceExtractor:
 
     # -- per-part evidence ---------------------------------------------------------------
     def _part_stats(self, part_index: np.ndarray, bins: np.ndarray, hands: np.ndarray
-                    ) -> dict[int, tuple[int, bool, bool, float, float,
-                                         tuple[int, int, int, int]]]:
+                    ) -> dict[int, PartStats]:
         """Per visible part: (pixels, detectable footprint, solid footprint, hand share,
         P(O_k) over the footprint minus hands, bounding box y0, y1, x0, x1 inclusive), all
         parts in one pass over the object's pixels."""
@@ -265,7 +259,7 @@ class SequenceExtractor:
         rs = self.settings.removal
         need = rs.min_footprint_px / self.settings.stats_downscale
         need_px = rs.min_footprint_fill * need * need
-        out: dict[int, tuple[int, bool, bool, float, float, tuple[int, int, int, int]]] = {}
+        out: dict[int, PartStats] = {}
         # every part's bounding box in one pass (label p + 1 is part p; -1 = nothing)
         slices = ndimage.find_objects(part_index.astype(np.int32) + 1, max_label=n_parts)
         for p in np.flatnonzero(count):
@@ -301,18 +295,30 @@ class SequenceExtractor:
     # -- the pass ------------------------------------------------------------------------
     def run(self, n_frames: int, frame: Callable[[int], np.ndarray],
             progress: Progress | None = None) -> RecoveredSequence:
+        """The backward pass over frames ``n_frames - 1`` down to 0 (module docstring); it
+        ends early once every part has left."""
+        state = self._start(n_frames, frame)
+        frames = BackwardPass(self, frame, state)
+        for done, i in enumerate(range(n_frames - 1, -1, -1)):
+            if not state.present:
+                break
+            frames.step(i, done)
+            if progress is not None:
+                progress(done + 1, n_frames)
+        frames.close()
+        return frames.result(n_frames)
+
+    def _start(self, n_frames: int, frame: Callable[[int], np.ndarray]) -> PassState:
+        """The pass's state at the last frame: the assembled object registered there, the
+        hand model fitted on the frames near the end with that pose."""
         s = self.settings
-        rs = s.removal
-        present = set(self.ids)
-        undetectable: set[str] = set()
-        slivers: set[str] = set()  # big enough to judge, too thin to hold others back
-        detector = RemovalDetector(rs)
         last = n_frames - 1
         plan = getattr(self.hands, "plan_fits", None)
         if plan is not None:  # the hand fits' frames, known now: their motion done ahead
             plan(fit_schedule(n_frames, s.hand_fit_frames, s.hand_fit_span,
                               s.hand_refit_every), frame)
         img = frame(last)
+        present = set(self.ids)
         # The last frame shows the finished object; hands are not known yet (the hand model
         # is fitted from the registered footprint), so nothing is excluded here.
         none = np.zeros(img.shape[:2], bool)
@@ -321,402 +327,14 @@ class SequenceExtractor:
         except RegistrationError as exc:
             raise RegistrationError(f"{exc} (in the last frame, where the object should be "
                                     f"assembled)") from None
-        poses: dict[int, np.ndarray] = {last: pose}
-        confs: dict[int, float] = {}
-        hand_stats: dict[int, tuple[int, Circle | None]] = {}
         # hands: fitted on frames near the end with the registered footprint, then refitted
-        # from the tracked poses as the pass goes on
+        # from the tracked poses as the pass goes on (BackwardPass.read)
         near_end = [int(f) for f in np.unique(np.linspace(max(0, last - s.hand_fit_span),
                                                           last, s.hand_fit_frames).round())]
         self._fit_hands(frame, near_end, {f: pose for f in near_end}, present)
-        events: list[tuple[str, int, list[list[str]]]] = []  # (part, frame, inferred steps)
-        evidence: dict[str, list[tuple[int, float]]] = {}  # part -> (frame, P(O_k)) read
-        fall_of: dict[str, int] = {}  # inferred part -> the frame its evidence fell
-        late: dict[str, int] = {}  # detected part -> the much earlier frame its evidence fell
-        touches: dict[str, list[int]] = {}  # part -> frames a hand was over its box
-        overlap = {pid: 0.0 for pid in self.ids}
-        overlap_t = dict(overlap)  # overlap-weighted sum of the pass's frame counter
-        history: dict[str, list[tuple[int, float, float]]] = {}  # (frame, P(O_k), level)
-        seen_big: set[str] = set()
-        reference: dict[str, list[float]] = {pid: [] for pid in self.ids}
-        # the first P(O_k) values of every part with pixels (judged or not): the level its
-        # colour model keeps learning near (part_colours.may_learn)
-        early: dict[str, list[float]] = {pid: [] for pid in self.ids}
-        colourless: set[str] = set()  # cannot be told from its surroundings by colour
-        suspects: set[str] = set()
-        touched: set[str] = set()  # judged parts with hand pixels on their footprint
-        beaten: dict[str, list[int]] = {}  # part -> [first frame, frames] its hypothesis won
-        won: dict[str, list[int]] = {}  # part -> [first frame, frames] it gave the pose
-        handled = 0.0  # the largest touched part's share of the object's footprint
-        held_parts: set[str] = set()  # the large touched parts when the current hold began
-        touched_share: dict[str, float] = {}
-        hold_run = 0
-        low_run = 0
-        good = 0.85  # running confidence of well-tracked frames
-        last_try = -s.register_every
-        registrations = 1
-        slow = self.tracker.settings
-        fast = replace(slow, scales_px=s.confident_scales_px)
-        full_model = self._model_of(frozenset(present))
-        footprint = self.masks(full_model, pose, self.k).astype(bool)
-        ahead = HandsAhead(self._segment_hands, frame)  # the next frame's hands, segmented
-        for done, i in enumerate(range(last, -1, -1)):
-            if not present:
-                break
-            got = ahead.take(i)
-            img = frame(i) if got is None else got[0]
-            if s.hand_refit_every and done and done % s.hand_refit_every == 0:
-                seen = sorted(poses)
-                pick = [seen[j] for j in np.unique(np.linspace(
-                    0, len(seen) - 1, s.hand_fit_frames).round().astype(int))]
-                self._fit_hands(frame, pick, poses, present)
-            if got is None:
-                hands = self._segment_hands(img, footprint)
-                hand_stats[i] = mask_stats(hands)  # the labels' action mask and hand circle
-            else:
-                hands, hand_stats[i] = got[1], got[2]
-            full = self._model_of(frozenset(present))
-            # what holds parts back: the parts that can be judged (a small or hidden part
-            # would be seen leaving only through the graph); free: what could leave now,
-            # among those and the slivers, which are judged but hold nothing back
-            holding_back = present - undetectable - colourless
-            free = {p for p in holding_back | (slivers & present)
-                    if is_free(p, holding_back, self.blockers)}
-            hyps = [full]
-            if s.hypotheses and len(present) > 1:
-                # every frame: the parts that look gone and those a hand is on (a part only
-                # leaves in a hand; lifting a large one drags the full model's contour along)
-                cands = sorted((suspects | touched | set(beaten) | set(won)) & free)
-                if done % max(s.hypothesis_every, 1) == 0:
-                    cands = sorted(free)
-                hyps += [self._model_of(frozenset(present - {p})) for p in cands]
-            else:
-                cands = []
-            prev = pose
-            results = self.tracker.track_step(img, hyps, pose, exclusion=hands)
-            best = max(range(len(results)), key=lambda j: results[j].confidence)
-            # A model without part p that explains the outline clearly better than the whole
-            # assembly, frame after frame, says p has gone (a wheel hub whose colours say
-            # little): the second kind of evidence, counted like Eq. 1's
-            for j, p in enumerate(cands, start=1):
-                if results[j].confidence >= results[0].confidence + s.hypothesis_evidence:
-                    beaten.setdefault(p, [i, 0])[1] += 1
-                else:
-                    beaten.pop(p, None)
-            # ... and the outline can also say a part is there: without it the model fits
-            # clearly worse (a thin grille looks gone where a missing bumper drags the
-            # whole model's pose a few pixels off); its colours are not trusted then
-            outline_present = {p for j, p in enumerate(cands, start=1)
-                               if results[j].confidence <= results[0].confidence
-                               - s.hypothesis_margin}
-            if self.trace is not None:
-                self.trace(i, {"~hyps": " ".join(
-                    f"{'full' if j == 0 else cands[j - 1]}={r.confidence:.2f}"
-                    for j, r in enumerate(results))})
-            # prefer the full assembly unless a hypothesis is clearly better
-            if results[0].confidence >= results[best].confidence - s.hypothesis_margin:
-                best = 0
-            winner = cands[best - 1] if best > 0 else None
-            pose, conf = results[best].pose, float(results[best].confidence)
-            holding = False
-            if conf < s.confident:
-                # a hand over much of the outline can pull the contour away; the camera moves
-                # slowly, so the previous pose is kept when it explains the frame better ...
-                held = self.tracker.confidence(img, full, prev, hands)
-                # ... and while a hand moves a large part nothing explains the frame well (the
-                # part is neither in its seat nor gone): the camera pose is held until the
-                # part has left or is back, instead of following the part's contour
-                # ... the hold lasts while the handled part is still thought present (in the
-                # hand, it moves with the hand, not with the camera); once it has been seen
-                # gone, while the hand is still over the object (carrying the part across
-                # it) or the held pose explains the frame at least as well as the update
-                in_hand = bool(held_parts & present)
-                holding = (handled >= s.handled_share_hold or (hold_run > 0 and (
-                    in_hand or held >= conf or hands_near(hands, footprint) > 0.02))) \
-                    and hold_run < s.hold_max_frames
-                if holding and hold_run == 0:  # the large part(s) being moved
-                    held_parts = {q for q, sh in touched_share.items()
-                                  if sh >= s.handled_share_hold} or \
-                        {max(touched_share, key=touched_share.__getitem__)}
-                if held > conf + s.hold_margin or holding:
-                    pose, conf = prev, held
-                    winner = None
-            hold_run = hold_run + 1 if holding else 0
-            if conf > s.confident:
-                good = 0.9 * good + 0.1 * conf
-            if holding:
-                low_run = 0  # a held pose under a moving part is not a lost track
-            elif conf < max(s.lost_confidence, s.lost_share * good):
-                low_run += 1
-                if low_run >= s.lost_frames and done - last_try >= s.register_every:
-                    last_try = done
-                    tracked = pose
-                    pose = self._reregister(img, present, hands, tracked)
-                    if pose is not tracked:
-                        registrations += 1
-                    low_run = 0
-            else:
-                low_run = 0
-            poses[i], confs[i] = pose.copy(), conf
-            self.tracker.settings = fast if conf > s.confident else slow
-            part_index = self._render_ids(pose, present)
-            d = s.stats_downscale
-            small_hands = hands[::d, ::d][:part_index.shape[0], :part_index.shape[1]]
-            footprint = cv2.resize((part_index >= 0).astype(np.uint8), (img.shape[1],
-                                   img.shape[0]), interpolation=cv2.INTER_NEAREST) > 0
-            if i > 0 and not (s.hand_refit_every and (done + 1) % s.hand_refit_every == 0):
-                ahead.start(i - 1, footprint)  # beside the rest of this frame (no refit next)
-            small = cv2.resize(img, (self.ks.width, self.ks.height),
-                               interpolation=cv2.INTER_NEAREST)
-            bins = colour_bins(small, self.colours.bits)
-            stats = self._part_stats(part_index, bins, small_hands)
-            # hands' overlap with every present part's footprint, for ordering inferences
-            if hand_stats[i][0]:
-                pids = list(present)
-                sel = [self.index[p] for p in pids]
-                for pid, box in zip(pids, bboxes_px(self.k, pose, self.part_lo[sel],
-                                                    self.part_hi[sel]), strict=True):
-                    if box is not None:
-                        x0, y0, x1, y1 = box
-                        cover = float(hands[y0:y1, x0:x1].mean())
-                        overlap[pid] += cover
-                        # a visit: a hand on or next to the box (the hand holding the
-                        # screwdriver that takes a taillight out is a tool's length away)
-                        m = max(s.touch_px, x1 - x0, y1 - y0)
-                        if cover > 0 or hands[max(0, y0 - m):y1 + m,
-                                              max(0, x0 - m):x1 + m].any():
-                            tl = touches.setdefault(pid, [])
-                            tl.append(i)
-                            if len(tl) > 2000:  # bounded: the last ~minute of visits
-                                del tl[:1000]
-                            if self.trace is not None:
-                                self.trace(i, {"~touch": pid})
-                        overlap_t[pid] += cover * done
-                        if self.trace is not None and cover > 0:
-                            self.trace(i, {"~cover": f"{pid}={cover:.2f}"})
-            observations: dict[str, PartObservation] = {}
-            why: dict[str, str] = {}  # for self.trace: why each part was or was not judged
-            tracing = self.trace is not None
-            touched_now: set[str] = set()
-            below_uncounted: set[str] = set()  # look gone, not counted (hands near, outline)
-            colour_present: set[str] = set()  # judged, and its colours say it is there
-            for pid in sorted(present):
-                st = stats.get(self.index[pid])
-                if st is None:
-                    why[pid] = "unseen"
-                    undetectable.add(pid)
-                    slivers.discard(pid)
-                    continue
-                n_px, big, solid, share, p_o, box = st
-                if (1.0 - share) * n_px >= 4 and self.colours.learned[self.index[pid]]:
-                    # a clock for inferred and late-judged parts (fall_time.py), read once
-                    # its colours are known (before, P(O_k) is 0 whatever is there)
-                    ev = evidence.setdefault(pid, [])
-                    ev.append((i, p_o))
-                    if len(early[pid]) < s.reference_frames:
-                        early[pid].append(p_o)
-                    if len(ev) > 4000:  # bounded: its early level and the last ~2 minutes
-                        del ev[50:1050]
-                why[pid] = f"{p_o:+.2f} px{n_px} hand{share:.2f}" if tracing else ""
-                if big:
-                    seen_big.add(pid)
-                    # a sliver (a taillight, an axle seen end-on) is judged, but does not hold
-                    # a large part back: in the frames it is judged at all, it flickers in
-                    # and out of its 25x25 box
-                    if solid:
-                        undetectable.discard(pid)
-                        slivers.discard(pid)
-                    else:
-                        undetectable.add(pid)
-                        slivers.add(pid)
-                    if share > 0.0:
-                        touched_now.add(pid)
-                else:
-                    undetectable.add(pid)
-                    slivers.discard(pid)
-                    why[pid] += " small"
-                    continue
-                if share > rs.max_hand_share or not big:
-                    why[pid] += " hidden" if big else " small"
-                    continue
-                if not solid and conf < rs.t_track:
-                    # a sliver is a few pixels wide: a pose that is not sure of itself misses
-                    # it by its whole width, which reads like the part has gone
-                    why[pid] += " sliver"
-                    continue
-                if not self.colours.learned[self.index[pid]]:
-                    # hidden until now (under a shell that just left): nothing to compare
-                    # with until a confident frame has taught its colours
-                    why[pid] += " unlearned"
-                    continue
-                ref = reference[pid]
-                if len(ref) < s.reference_frames:
-                    # the part is known present (nothing can leave before it is judged):
-                    # its own P(O_k) sets the level removal is measured against
-                    ref.append(p_o)
-                    if len(ref) == s.reference_frames and \
-                            float(np.median(ref)) < s.min_reference:
-                        colourless.add(pid)  # like a small part: inferred from the graph
-                    why[pid] += " ref"
-                    continue
-                if pid in colourless or pid not in free:
-                    why[pid] += " colourless" if pid in colourless else " blocked"
-                    continue
-                level = min(rs.t_removed, s.removal_share * float(np.median(ref)))
-                if p_o >= s.colour_veto_share * float(np.median(ref)):
-                    colour_present.add(pid)
-                verdict = Verdict.BELOW if p_o < level else Verdict.PRESENT
-                hist = history.setdefault(pid, [])
-                hist.append((i, p_o, level))
-                if len(hist) > 64:
-                    del hist[:32]
-                if verdict is Verdict.BELOW and pid in outline_present:
-                    why[pid] += " outline"
-                    below_uncounted.add(pid)
-                    continue
-                if verdict is Verdict.BELOW and s.hand_clear_px >= 0 and hand_near_box(
-                        small_hands, box, s.hand_clear_px // s.stats_downscale):
-                    # a part leaves in a hand, and what the hand carries past other parts
-                    # hides them (a bumper carried across the grille): "gone" counts only
-                    # once the hands are clear of the part; the onset is still found in
-                    # the history, and the part stays a suspect for the hypotheses
-                    why[pid] += " near"
-                    below_uncounted.add(pid)
-                    continue
-                observations[pid] = PartObservation(verdict, p_o, n_px, share)
-            suspects = {p for p, o in observations.items() if o.verdict is Verdict.BELOW} | \
-                below_uncounted
-            if conf > rs.t_track or not self.colours.learned.any():
-                # a part learns its colours only while it surely is there (may_learn)
-                learn = []
-                for p in present - suspects:
-                    st = stats.get(self.index[p])
-                    if st is None or may_learn(st[4], reference[p] or early[p],
-                                               t_track=rs.t_track, share=s.learn_share,
-                                               frames=s.reference_frames):
-                        learn.append(self.index[p])
-                self.colours.update(bins, part_index, self._region(part_index),
-                                    np.array(learn, int), small_hands)
-            touched = touched_now & free  # only a removable part can be moving away
-            total_px = sum(st[0] for st in stats.values())
-            touched_share = {p: stats[self.index[p]][0] / total_px for p in touched} \
-                if total_px else {}
-            handled = max(touched_share.values(), default=0.0)
-            if self.trace is not None:
-                for p, o in observations.items():
-                    why[p] += " BELOW" if o.verdict is Verdict.BELOW else " judged"
-                self.trace(i, why)
-            # the model without p was the best explanation of the frame, frame after
-            # frame, with p not under a hand (a hand over a part's outline can make the
-            # model without it fit better for a while): p has gone even where neither its
-            # colours (a bumper's seat showing a chassis nearly its colour) nor the outline
-            # alone pass their thresholds
-            for p in list(won):
-                if p != winner:
-                    won.pop(p)
-            if winner is not None:
-                st = stats.get(self.index[winner])
-                if st is None or st[3] <= rs.max_hand_share:
-                    won.setdefault(winner, [i, 0])[1] += 1
-            # ... unless its own colours say, clearly, that it is there (a battery whose
-            # outline a slightly wrong pose explains better without it)
-            for p in colour_present:
-                won.pop(p, None)
-                beaten.pop(p, None)
-            gone_by_outline = [(p, first) for p, (first, n) in won.items()
-                               if n >= s.hypothesis_wins and p in present]
-            gone_by_outline += [(p, first) for p, (first, n) in beaten.items()
-                               if n >= rs.frames_below and p in present]
-            for p, _ in gone_by_outline:
-                beaten.pop(p, None)
-                won.pop(p, None)
-            for pid, at in detector.update(i, observations) + gone_by_outline:
-                if pid not in present:
-                    continue
-                if reference[pid]:
-                    at = removal_onset(history.get(pid, []), at, float(np.median(reference[pid])))
-                hidden = undetectable | colourless
-                if s.fall_timing:
-                    # seen leaving long after its own evidence fell (too small to judge
-                    # until the camera turned): it left at the fall, once it could
-                    fell = fall_frame(evidence.get(pid, []), touches=touches.get(pid, []))
-                    bound = free_from(pid, events, self.blockers, hidden)
-                    if fell is not None and bound is not None:
-                        fell = min(fell, bound)
-                    if fell is not None and fell > at + s.late_fall_frames:
-                        late[pid] = fell
-                inferred = infer_hidden_removals(
-                    pid, present, self.blockers, overlap,
-                    detectable=frozenset(seen_big - hidden),
-                    hand_time={p: overlap_t[p] / overlap[p] for p in overlap if overlap[p]})
-                gone = {p for st in inferred for p in st}
-                # ... only those never seen large enough to judge: a hub seen in its tyre
-                # leaves in its own time, and taking it with the tyre would hand its pixels
-                # to the axle behind it (which then looks gone when the hub goes)
-                mates = sorted(q for q in self.step_of.get(pid, frozenset())
-                               if q in present and q != pid and q not in gone and q in hidden
-                               and q not in seen_big)
-                if mates:
-                    inferred.append(mates)
-                    gone |= set(mates)
-                events.append((pid, at, inferred))
-                if s.fall_timing:
-                    for q in gone:
-                        fell = fall_frame(evidence.get(q, []), touches=touches.get(q, []))
-                        if fell is not None:
-                            fall_of[q] = fell
-                present -= gone | {pid}
-                undetectable -= gone
-                colourless -= gone
-                for p in gone | {pid}:
-                    detector.forget(p)
-                overlap = {p: 0.0 for p in self.ids}
-                overlap_t = dict(overlap)
-                suspects.discard(pid)
-                st = stats.get(self.index[pid])
-                if present and st is not None and total_px and \
-                        st[0] / total_px >= s.handled_share_hold:
-                    # a large part has gone: the object's colours are not what they were
-                    # (a red shell over a dark chassis); the contour models start again
-                    rest_model = self._model_of(frozenset(present))
-                    self.tracker.init_histograms(img, self.masks(rest_model, pose, self.k),
-                                                 hands)
-                    # parts it hid (seats under a shell) were judged on the few pixels that
-                    # showed through, and the light on what is left changed (the shell's
-                    # shadow is gone): every colour model and reference level starts again
-                    for q in present:
-                        self.colours.learned[self.index[q]] = False
-                        reference[q] = []
-                        early[q] = []
-                        evidence[q] = []
-                        colourless.discard(q)
-            if progress is not None:
-                progress(done + 1, n_frames)
-        ahead.close()
-        # Frames before the first part arrived show no object: the camera pose is carried on
-        # from the last tracked frame with confidence 0 (the poses cover every frame).
-        for f in range(min(poses) - 1, -1, -1):
-            poses[f], confs[f] = poses[f + 1].copy(), 0.0
-        # Whatever is still there at the first frame was placed before the video began (or
-        # was never seen leaving): the video says nothing of when, so the steps (the
-        # author's, else the planner's) place it among what was seen, one step per group.
-        order = {p: i for i, g in enumerate(self.step_groups) for p in g}
-        rest: list[list[str]] = []
-        for p in sorted(present, key=lambda q: (order.get(q, len(order)), self.ids.index(q))):
-            if rest and order.get(p, -1) == order.get(rest[-1][0], -2):
-                rest[-1].append(p)
-            else:
-                rest.append([p])
-        events, alone = place_by_fall(retime_late(events, late), fall_of)
-        seq = assemble_steps(events, rest, n_frames, alone, order if order else None)
-        removal_frames = {p: f + 1 for p, f, _ in events}
-        for _, f, inferred in events:
-            for group in inferred:
-                for q in group:
-                    removal_frames.setdefault(q, f + 1)
-        never_judged = set(self.ids) - seen_big
-        return RecoveredSequence(seq, poses, confs, removal_frames, never_judged | colourless,
-                                 registrations, self.register_s, hand_stats)
+        footprint = self.masks(self._model_of(frozenset(present)), pose, self.k).astype(bool)
+        return PassState.start(self.ids, pose, footprint, RemovalDetector(s.removal), last,
+                               s.register_every)
 
 
 def stderr_progress(label: str) -> Progress:

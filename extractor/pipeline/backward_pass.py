@@ -1,0 +1,426 @@
+"""One frame of the backward pass (pipeline.sequence): its steps, in the order they run.
+
+:meth:`BackwardPass.step` reads a frame and its hands, tracks the pose (the full assembly
+and one hypothesis per removable part), holds it while a hand moves a large part or
+registers again when the track is lost, renders the present parts' footprints, judges each
+part's evidence and applies the removals it finds. The extractor (sequence.py) holds the
+models, renderers and settings; the state carried between frames is a
+:class:`~extractor.pipeline.pass_state.PassState`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import replace
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+
+from extractor.output.labels import mask_stats
+from extractor.pipeline.fall_time import fall_frame, free_from, place_by_fall, retime_late
+from extractor.pipeline.hands import HandsAhead
+from extractor.pipeline.part_colours import colour_bins, may_learn
+from extractor.pipeline.pass_state import FrameState, PartStats, PassState
+from extractor.pipeline.recovered import RecoveredSequence, assemble_steps, removal_onset
+from extractor.pipeline.regions import bboxes_px, hand_near_box, hands_near
+from extractor.vision.inference import infer_hidden_removals
+from extractor.vision.removal import PartObservation, Verdict
+
+if TYPE_CHECKING:
+    from extractor.pipeline.sequence import SequenceExtractor
+
+
+class BackwardPass:
+    """The per-frame work of ``SequenceExtractor.run`` on the state it carries."""
+
+    def __init__(self, ex: SequenceExtractor, frame: Callable[[int], np.ndarray],
+                 state: PassState) -> None:
+        self.ex, self.frame, self.st = ex, frame, state
+        self.s = ex.settings
+        self.rs = ex.settings.removal
+        # the short Newton schedule for the frame after a confident one
+        self.slow = ex.tracker.settings
+        self.fast = replace(self.slow, scales_px=self.s.confident_scales_px)
+        self.ahead = HandsAhead(ex._segment_hands, frame)  # the next frame's hands, segmented
+
+    def step(self, i: int, done: int) -> None:
+        """Frame ``i``, the ``done``-th of the pass."""
+        f = self.read(i, done)
+        self.track(f)
+        holding = self.hold(f)
+        self.recover(f, holding)
+        self.measure(f)
+        self.record_hand_visits(f)
+        self.judge_parts(f)
+        self.learn_colours(f)
+        self.note_touched(f)
+        self.apply_removals(f)
+
+    def close(self) -> None:
+        self.ahead.close()
+
+    # -- the pose ------------------------------------------------------------------------
+    def read(self, i: int, done: int) -> FrameState:
+        """The frame and its hands (segmented ahead, beside the previous frame's work, unless
+        the hand model was refitted in between), and what could leave now."""
+        s, st, ex = self.s, self.st, self.ex
+        got = self.ahead.take(i)
+        img = self.frame(i) if got is None else got[0]
+        if s.hand_refit_every and done and done % s.hand_refit_every == 0:
+            seen = sorted(st.poses)
+            pick = [seen[j] for j in np.unique(np.linspace(
+                0, len(seen) - 1, s.hand_fit_frames).round().astype(int))]
+            ex._fit_hands(self.frame, pick, st.poses, st.present)
+        if got is None:
+            hands = ex._segment_hands(img, st.footprint)
+            st.hand_stats[i] = mask_stats(hands)  # the labels' action mask and hand circle
+        else:
+            hands, st.hand_stats[i] = got[1], got[2]
+        full = ex._model_of(frozenset(st.present))
+        return FrameState(i, done, img, hands, full, st.free_parts(ex.blockers))
+
+    def track(self, f: FrameState) -> None:
+        """The region tracker's pose for the full assembly and, as hypotheses, for the
+        assembly without each removable part; the full assembly's unless one is clearly
+        better. The hypotheses' confidences are also evidence of what is or is not there."""
+        s, st, ex = self.s, self.st, self.ex
+        hyps = [f.full]
+        if s.hypotheses and len(st.present) > 1:
+            # every frame: the parts that look gone and those a hand is on (a part only
+            # leaves in a hand; lifting a large one drags the full model's contour along)
+            f.cands = sorted((st.suspects | st.touched | set(st.beaten) | set(st.won)) & f.free)
+            if f.done % max(s.hypothesis_every, 1) == 0:
+                f.cands = sorted(f.free)
+            hyps += [ex._model_of(frozenset(st.present - {p})) for p in f.cands]
+        f.prev = st.pose
+        results = ex.tracker.track_step(f.img, hyps, st.pose, exclusion=f.hands)
+        best = max(range(len(results)), key=lambda j: results[j].confidence)
+        st.count_beaten(f.i, f.cands, [r.confidence for r in results], s.hypothesis_evidence)
+        # ... and the outline can also say a part is there: without it the model fits
+        # clearly worse (a thin grille looks gone where a missing bumper drags the
+        # whole model's pose a few pixels off); its colours are not trusted then
+        f.outline_present = {p for j, p in enumerate(f.cands, start=1)
+                             if results[j].confidence <= results[0].confidence
+                             - s.hypothesis_margin}
+        if ex.trace is not None:
+            ex.trace(f.i, {"~hyps": " ".join(
+                f"{'full' if j == 0 else f.cands[j - 1]}={r.confidence:.2f}"
+                for j, r in enumerate(results))})
+        # prefer the full assembly unless a hypothesis is clearly better
+        if results[0].confidence >= results[best].confidence - s.hypothesis_margin:
+            best = 0
+        f.winner = f.cands[best - 1] if best > 0 else None
+        st.pose, f.conf = results[best].pose, float(results[best].confidence)
+
+    def hold(self, f: FrameState) -> bool:
+        """Keep the previous pose where it explains the frame better, or while a hand moves
+        a large part; True while such a hold lasts."""
+        s, st = self.s, self.st
+        holding = False
+        if f.conf < s.confident:
+            # a hand over much of the outline can pull the contour away; the camera moves
+            # slowly, so the previous pose is kept when it explains the frame better ...
+            held = self.ex.tracker.confidence(f.img, f.full, f.prev, f.hands)
+            # ... and while a hand moves a large part nothing explains the frame well (the
+            # part is neither in its seat nor gone): the camera pose is held until the
+            # part has left or is back, instead of following the part's contour
+            # ... the hold lasts while the handled part is still thought present (in the
+            # hand, it moves with the hand, not with the camera); once it has been seen
+            # gone, while the hand is still over the object (carrying the part across
+            # it) or the held pose explains the frame at least as well as the update
+            in_hand = bool(st.held_parts & st.present)
+            holding = (st.handled >= s.handled_share_hold or (st.hold_run > 0 and (
+                in_hand or held >= f.conf or hands_near(f.hands, st.footprint) > 0.02))) \
+                and st.hold_run < s.hold_max_frames
+            if holding and st.hold_run == 0:  # the large part(s) being moved
+                st.held_parts = {q for q, sh in st.touched_share.items()
+                                 if sh >= s.handled_share_hold} or \
+                    {max(st.touched_share, key=st.touched_share.__getitem__)}
+            if held > f.conf + s.hold_margin or holding:
+                st.pose, f.conf = f.prev, held
+                f.winner = None
+        st.hold_run = st.hold_run + 1 if holding else 0
+        return holding
+
+    def recover(self, f: FrameState, holding: bool) -> None:
+        """When the confidence stays low (a cut, a lost track), register again; then the
+        frame's pose is recorded, and the next frame's Newton schedule chosen."""
+        s, st = self.s, self.st
+        if f.conf > s.confident:
+            st.good = 0.9 * st.good + 0.1 * f.conf
+        if holding:
+            st.low_run = 0  # a held pose under a moving part is not a lost track
+        elif f.conf < max(s.lost_confidence, s.lost_share * st.good):
+            st.low_run += 1
+            if st.low_run >= s.lost_frames and f.done - st.last_try >= s.register_every:
+                st.last_try = f.done
+                tracked = st.pose
+                st.pose = self.ex._reregister(f.img, st.present, f.hands, tracked)
+                if st.pose is not tracked:
+                    st.registrations += 1
+                st.low_run = 0
+        else:
+            st.low_run = 0
+        st.poses[f.i], st.confs[f.i] = st.pose.copy(), f.conf
+        self.ex.tracker.settings = self.fast if f.conf > s.confident else self.slow
+
+    # -- the evidence --------------------------------------------------------------------
+    def measure(self, f: FrameState) -> None:
+        """The present parts at the frame's pose (one draw): each part's footprint and
+        statistics at the stats resolution; the next frame's hands start from the
+        footprint."""
+        s, st, ex = self.s, self.st, self.ex
+        f.part_index = ex._render_ids(st.pose, st.present)
+        d = s.stats_downscale
+        f.small_hands = f.hands[::d, ::d][:f.part_index.shape[0], :f.part_index.shape[1]]
+        st.footprint = cv2.resize((f.part_index >= 0).astype(np.uint8), (f.img.shape[1],
+                                  f.img.shape[0]), interpolation=cv2.INTER_NEAREST) > 0
+        if f.i > 0 and not (s.hand_refit_every and (f.done + 1) % s.hand_refit_every == 0):
+            self.ahead.start(f.i - 1, st.footprint)  # beside the rest of this frame
+        small = cv2.resize(f.img, (ex.ks.width, ex.ks.height), interpolation=cv2.INTER_NEAREST)
+        f.bins = colour_bins(small, ex.colours.bits)
+        f.stats = ex._part_stats(f.part_index, f.bins, f.small_hands)
+        f.total_px = sum(p[0] for p in f.stats.values())
+
+    def record_hand_visits(self, f: FrameState) -> None:
+        """The hands' overlap with every present part's box, for ordering inferences, and
+        the frames a hand visited each part (fall_time.py counts a fall only next to one)."""
+        s, st, ex = self.s, self.st, self.ex
+        if not st.hand_stats[f.i][0]:
+            return
+        pids = list(st.present)
+        sel = [ex.index[p] for p in pids]
+        hands = f.hands
+        for pid, box in zip(pids, bboxes_px(ex.k, st.pose, ex.part_lo[sel], ex.part_hi[sel]),
+                            strict=True):
+            if box is None:
+                continue
+            x0, y0, x1, y1 = box
+            cover = float(hands[y0:y1, x0:x1].mean())
+            st.overlap[pid] += cover
+            # a visit: a hand on or next to the box (the hand holding the screwdriver that
+            # takes a taillight out is a tool's length away)
+            m = max(s.touch_px, x1 - x0, y1 - y0)
+            if cover > 0 or hands[max(0, y0 - m):y1 + m, max(0, x0 - m):x1 + m].any():
+                tl = st.touches.setdefault(pid, [])
+                tl.append(f.i)
+                if len(tl) > 2000:  # bounded: the last ~minute of visits
+                    del tl[:1000]
+                if ex.trace is not None:
+                    ex.trace(f.i, {"~touch": pid})
+            st.overlap_t[pid] += cover * f.done
+            if ex.trace is not None and cover > 0:
+                ex.trace(f.i, {"~cover": f"{pid}={cover:.2f}"})
+
+    def judge_parts(self, f: FrameState) -> None:
+        """Every present part, in name order: how it can be judged in this view, and, where
+        it can, Eq. 1's observation of it."""
+        for pid in sorted(self.st.present):
+            p = f.stats.get(self.ex.index[pid])
+            if p is None:
+                f.why[pid] = "unseen"
+                self.st.undetectable.add(pid)
+                self.st.slivers.discard(pid)
+                continue
+            if self._size_up(f, pid, p):
+                obs = self._judge(f, pid, p)
+                if obs is not None:
+                    f.observations[pid] = obs
+
+    def _size_up(self, f: FrameState, pid: str, p: PartStats) -> bool:
+        """Record the part's evidence clock and whether its footprint is large (and solid)
+        enough to judge and to hold others back; False when it is too small to judge."""
+        s, st, ex = self.s, self.st, self.ex
+        n_px, big, solid, share, p_o, _ = p
+        if (1.0 - share) * n_px >= 4 and ex.colours.learned[ex.index[pid]]:
+            # a clock for inferred and late-judged parts (fall_time.py), read once its
+            # colours are known (before, P(O_k) is 0 whatever is there)
+            ev = st.evidence.setdefault(pid, [])
+            ev.append((f.i, p_o))
+            if len(st.early[pid]) < s.reference_frames:
+                st.early[pid].append(p_o)
+            if len(ev) > 4000:  # bounded: its early level and the last ~2 minutes
+                del ev[50:1050]
+        f.why[pid] = f"{p_o:+.2f} px{n_px} hand{share:.2f}" if ex.trace is not None else ""
+        if not big:
+            st.undetectable.add(pid)
+            st.slivers.discard(pid)
+            f.why[pid] += " small"
+            return False
+        st.seen_big.add(pid)
+        # a sliver (a taillight, an axle seen end-on) is judged, but does not hold a large
+        # part back: in the frames it is judged at all, it flickers in and out of its
+        # 25x25 box
+        if solid:
+            st.undetectable.discard(pid)
+            st.slivers.discard(pid)
+        else:
+            st.undetectable.add(pid)
+            st.slivers.add(pid)
+        if share > 0.0:
+            f.touched_now.add(pid)
+        return True
+
+    def _judge(self, f: FrameState, pid: str, p: PartStats) -> PartObservation | None:
+        """Eq. 1's observation of a large part, or None where this frame cannot say
+        whether it has gone (f.why says why)."""
+        s, rs, st, ex = self.s, self.rs, self.st, self.ex
+        _, _, solid, share, p_o, box = p
+        if share > rs.max_hand_share:
+            f.why[pid] += " hidden"
+            return None
+        if not solid and f.conf < rs.t_track:
+            # a sliver is a few pixels wide: a pose that is not sure of itself misses it by
+            # its whole width, which reads like the part has gone
+            f.why[pid] += " sliver"
+            return None
+        if not ex.colours.learned[ex.index[pid]]:
+            # hidden until now (under a shell that just left): nothing to compare with
+            # until a confident frame has taught its colours
+            f.why[pid] += " unlearned"
+            return None
+        ref = st.reference[pid]
+        if len(ref) < s.reference_frames:
+            # the part is known present (nothing can leave before it is judged): its own
+            # P(O_k) sets the level removal is measured against
+            ref.append(p_o)
+            if len(ref) == s.reference_frames and float(np.median(ref)) < s.min_reference:
+                st.colourless.add(pid)  # like a small part: inferred from the graph
+            f.why[pid] += " ref"
+            return None
+        if pid in st.colourless or pid not in f.free:
+            f.why[pid] += " colourless" if pid in st.colourless else " blocked"
+            return None
+        level = min(rs.t_removed, s.removal_share * float(np.median(ref)))
+        if p_o >= s.colour_veto_share * float(np.median(ref)):
+            f.colour_present.add(pid)
+        verdict = Verdict.BELOW if p_o < level else Verdict.PRESENT
+        hist = st.history.setdefault(pid, [])
+        hist.append((f.i, p_o, level))
+        if len(hist) > 64:
+            del hist[:32]
+        if verdict is Verdict.BELOW and pid in f.outline_present:
+            f.why[pid] += " outline"
+            f.below_uncounted.add(pid)
+            return None
+        if verdict is Verdict.BELOW and s.hand_clear_px >= 0 and hand_near_box(
+                f.small_hands, box, s.hand_clear_px // s.stats_downscale):
+            # a part leaves in a hand, and what the hand carries past other parts hides
+            # them (a bumper carried across the grille): "gone" counts only once the hands
+            # are clear of the part; the onset is still found in the history, and the part
+            # stays a suspect for the hypotheses
+            f.why[pid] += " near"
+            f.below_uncounted.add(pid)
+            return None
+        return PartObservation(verdict, p_o, p[0], share)
+
+    def learn_colours(self, f: FrameState) -> None:
+        """The parts that look gone become suspects; in a confident frame, the colour
+        models of the parts surely there learn (may_learn)."""
+        s, rs, st, ex = self.s, self.rs, self.st, self.ex
+        st.suspects = {p for p, o in f.observations.items() if o.verdict is Verdict.BELOW} | \
+            f.below_uncounted
+        if f.conf > rs.t_track or not ex.colours.learned.any():
+            learn = []
+            for p in st.present - st.suspects:
+                ps = f.stats.get(ex.index[p])
+                if ps is None or may_learn(ps[4], st.reference[p] or st.early[p],
+                                           t_track=rs.t_track, share=s.learn_share,
+                                           frames=s.reference_frames):
+                    learn.append(ex.index[p])
+            ex.colours.update(f.bins, f.part_index, ex._region(f.part_index),
+                              np.array(learn, int), f.small_hands)
+
+    def note_touched(self, f: FrameState) -> None:
+        """The removable parts a hand is on and the largest one's share of the object: the
+        next frames' hypotheses and the pose's hold."""
+        st, ex = self.st, self.ex
+        st.touched = f.touched_now & f.free  # only a removable part can be moving away
+        st.touched_share = {p: f.stats[ex.index[p]][0] / f.total_px for p in st.touched} \
+            if f.total_px else {}
+        st.handled = max(st.touched_share.values(), default=0.0)
+        if ex.trace is not None:
+            for p, o in f.observations.items():
+                f.why[p] += " BELOW" if o.verdict is Verdict.BELOW else " judged"
+            ex.trace(f.i, f.why)
+
+    # -- removals ------------------------------------------------------------------------
+    def apply_removals(self, f: FrameState) -> None:
+        """The parts found gone in this frame, by Eq. 1 or by the outline, each with the
+        not-yet-removed parts that blocked it (inferred just before)."""
+        s, rs, st, ex = self.s, self.rs, self.st, self.ex
+        counts = False  # the winner is not under a hand
+        if f.winner is not None:
+            ps = f.stats.get(ex.index[f.winner])
+            counts = ps is None or ps[3] <= rs.max_hand_share
+        st.count_wins(f.i, f.winner, counts, f.colour_present)
+        gone_by_outline = st.gone_by_outline(s.hypothesis_wins, rs.frames_below)
+        for pid, at in st.detector.update(f.i, f.observations) + gone_by_outline:
+            if pid in st.present:
+                self._remove(f, pid, at)
+
+    def _remove(self, f: FrameState, pid: str, at: int) -> None:
+        """``pid`` left at (about) frame ``at``: its removal event, the parts inferred with
+        it, and what changes for the parts that are left."""
+        s, st, ex = self.s, self.st, self.ex
+        if st.reference[pid]:
+            at = removal_onset(st.history.get(pid, []), at, float(np.median(st.reference[pid])))
+        hidden = st.undetectable | st.colourless
+        if s.fall_timing:
+            # seen leaving long after its own evidence fell (too small to judge until the
+            # camera turned): it left at the fall, once it could
+            fell = fall_frame(st.evidence.get(pid, []), touches=st.touches.get(pid, []))
+            bound = free_from(pid, st.events, ex.blockers, hidden)
+            if fell is not None and bound is not None:
+                fell = min(fell, bound)
+            if fell is not None and fell > at + s.late_fall_frames:
+                st.late[pid] = fell
+        inferred = infer_hidden_removals(
+            pid, st.present, ex.blockers, st.overlap,
+            detectable=frozenset(st.seen_big - hidden),
+            hand_time={p: st.overlap_t[p] / st.overlap[p] for p in st.overlap if st.overlap[p]})
+        gone = {p for step in inferred for p in step}
+        # ... and its undetectable step-mates, only those never seen large enough to judge:
+        # a hub seen in its tyre leaves in its own time, and taking it with the tyre would
+        # hand its pixels to the axle behind it (which then looks gone when the hub goes)
+        mates = sorted(q for q in ex.step_of.get(pid, frozenset())
+                       if q in st.present and q != pid and q not in gone and q in hidden
+                       and q not in st.seen_big)
+        if mates:
+            inferred.append(mates)
+            gone |= set(mates)
+        st.events.append((pid, at, inferred))
+        if s.fall_timing:
+            for q in gone:
+                fell = fall_frame(st.evidence.get(q, []), touches=st.touches.get(q, []))
+                if fell is not None:
+                    st.fall_of[q] = fell
+        st.forget_removed(pid, gone)
+        ps = f.stats.get(ex.index[pid])
+        if st.present and ps is not None and f.total_px and \
+                ps[0] / f.total_px >= s.handled_share_hold:
+            # a large part has gone: the object's colours are not what they were (a red
+            # shell over a dark chassis); the contour models start again
+            rest_model = ex._model_of(frozenset(st.present))
+            ex.tracker.init_histograms(f.img, ex.masks(rest_model, st.pose, ex.k), f.hands)
+            # parts it hid (seats under a shell) were judged on the few pixels that showed
+            # through, and the light on what is left changed (the shell's shadow is gone)
+            st.restart_levels(ex.colours.learned, ex.index)
+
+    # -- the result ----------------------------------------------------------------------
+    def result(self, n_frames: int) -> RecoveredSequence:
+        """The recovered sequence once every frame (or every part) has been passed."""
+        st, ex = self.st, self.ex
+        poses, confs = st.poses, st.confs
+        # Frames before the first part arrived show no object: the camera pose is carried on
+        # from the last tracked frame with confidence 0 (the poses cover every frame).
+        for f in range(min(poses) - 1, -1, -1):
+            poses[f], confs[f] = poses[f + 1].copy(), 0.0
+        rest, order = st.leftover_steps(ex.step_groups, ex.ids)
+        events, alone = place_by_fall(retime_late(st.events, st.late), st.fall_of)
+        seq = assemble_steps(events, rest, n_frames, alone, order if order else None)
+        never_judged = set(ex.ids) - st.seen_big
+        return RecoveredSequence(seq, poses, confs, st.removal_frames(events),
+                                 never_judged | st.colourless, st.registrations, ex.register_s,
+                                 st.hand_stats)

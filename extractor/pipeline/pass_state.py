@@ -1,0 +1,216 @@
+"""The backward pass's state: what it carries from frame to frame, and one frame's findings.
+
+:class:`PassState` is everything the pass (backward_pass.py) keeps between frames: the parts
+still present and how each can be judged, the tracked pose and its hold, the evidence each
+part has given so far, the removals found. :class:`FrameState` is what one frame's steps
+hand each other and forget afterwards. The methods here are the bookkeeping that needs
+nothing but this state (no GL, no tracker): they keep the per-frame steps short.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from extractor.output.labels import Circle
+from extractor.vision.inference import BlockerSets, is_free
+from extractor.vision.removal import PartObservation, RemovalDetector
+from extractor.vision.silhouette import RigidModel
+
+# per visible part (pipeline.sequence.SequenceExtractor._part_stats): pixels, detectable
+# footprint, solid footprint, hand share, P(O_k) over the footprint minus hands, bounding
+# box (y0, y1, x0, x1 inclusive)
+PartStats = tuple[int, bool, bool, float, float, tuple[int, int, int, int]]
+Event = tuple[str, int, list[list[str]]]  # (part, frame, the steps inferred before it)
+
+
+def _no_pixels() -> np.ndarray:
+    return np.zeros((0, 0), np.int16)
+
+
+@dataclass
+class PassState:
+    """What the backward pass carries from one frame to the next."""
+
+    present: set[str]
+    pose: np.ndarray  # the camera-from-model pose of the last frame passed
+    footprint: np.ndarray  # the present parts' silhouette at that pose (bool, full size)
+    detector: RemovalDetector  # Eq. 1's runs below the removal level
+    poses: dict[int, np.ndarray]
+    confs: dict[int, float] = field(default_factory=dict)
+    # the labels' action mask size and hand circle, per frame
+    hand_stats: dict[int, tuple[int, Circle | None]] = field(default_factory=dict)
+    registrations: int = 1
+    # -- how each part can be judged
+    undetectable: set[str] = field(default_factory=set)
+    slivers: set[str] = field(default_factory=set)  # big enough to judge, too thin to hold
+    colourless: set[str] = field(default_factory=set)  # not told from its surroundings
+    seen_big: set[str] = field(default_factory=set)  # ever large enough to judge
+    # -- evidence
+    evidence: dict[str, list[tuple[int, float]]] = field(default_factory=dict)  # (frame, P)
+    # part -> (frame, P(O_k), removal level) of the frames it was judged
+    history: dict[str, list[tuple[int, float, float]]] = field(default_factory=dict)
+    # P(O_k) of a part's first judged frames: the level removal is measured against
+    reference: dict[str, list[float]] = field(default_factory=dict)
+    # the first P(O_k) values of every part with pixels (judged or not): the level its
+    # colour model keeps learning near (part_colours.may_learn)
+    early: dict[str, list[float]] = field(default_factory=dict)
+    touches: dict[str, list[int]] = field(default_factory=dict)  # frames a hand visited
+    # hands' cover of each part's box since the last removal, and that weighted by the
+    # pass's frame counter: the order of inferred removals (inference.py)
+    overlap: dict[str, float] = field(default_factory=dict)
+    overlap_t: dict[str, float] = field(default_factory=dict)
+    suspects: set[str] = field(default_factory=set)  # look gone: hypotheses every frame
+    touched: set[str] = field(default_factory=set)  # removable, hand pixels on them
+    beaten: dict[str, list[int]] = field(default_factory=dict)  # [first, n] hypothesis won
+    won: dict[str, list[int]] = field(default_factory=dict)  # [first, n] it gave the pose
+    # -- the pose's hold while a hand moves a large part
+    handled: float = 0.0  # the largest touched part's share of the object's footprint
+    touched_share: dict[str, float] = field(default_factory=dict)
+    held_parts: set[str] = field(default_factory=set)  # large touched parts at hold start
+    hold_run: int = 0
+    low_run: int = 0  # frames in a row the track looked lost
+    good: float = 0.85  # running confidence of well-tracked frames
+    last_try: int = 0  # the pass's frame counter at the last re-registration
+    # -- findings
+    events: list[Event] = field(default_factory=list)
+    fall_of: dict[str, int] = field(default_factory=dict)  # inferred part -> its fall
+    late: dict[str, int] = field(default_factory=dict)  # detected part -> a much earlier fall
+
+    @classmethod
+    def start(cls, ids: Sequence[str], pose: np.ndarray, footprint: np.ndarray,
+              detector: RemovalDetector, first_frame: int, register_every: int
+              ) -> PassState:
+        """The state before the first (last in the video) frame: every part present."""
+        overlap = {pid: 0.0 for pid in ids}
+        return cls(present=set(ids), pose=pose, footprint=footprint, detector=detector,
+                   poses={first_frame: pose}, overlap=overlap, overlap_t=dict(overlap),
+                   reference={pid: [] for pid in ids}, early={pid: [] for pid in ids},
+                   last_try=-register_every)
+
+    def free_parts(self, blockers: BlockerSets) -> set[str]:
+        """What could leave now. What holds parts back: the parts that can be judged (a
+        small or hidden part would be seen leaving only through the graph); free: the parts
+        among those and the slivers (judged, holding nothing back) that nothing holds."""
+        holding_back = self.present - self.undetectable - self.colourless
+        return {p for p in holding_back | (self.slivers & self.present)
+                if is_free(p, holding_back, blockers)}
+
+    def count_beaten(self, i: int, cands: Sequence[str], confidences: Sequence[float],
+                     margin: float) -> None:
+        """A model without part p that explains the outline clearly better than the whole
+        assembly (``confidences[0]``), frame after frame, says p has gone (a wheel hub whose
+        colours say little): the second kind of evidence, counted like Eq. 1's."""
+        for j, p in enumerate(cands, start=1):
+            if confidences[j] >= confidences[0] + margin:
+                self.beaten.setdefault(p, [i, 0])[1] += 1
+            else:
+                self.beaten.pop(p, None)
+
+    def count_wins(self, i: int, winner: str | None, counts: bool,
+                   colour_present: set[str]) -> None:
+        """The model without ``winner`` gave this frame's pose (``counts``: with the part
+        not under a hand; a hand over a part's outline can make the model without it fit
+        better for a while). Frame after frame, that says the part has gone even where
+        neither its colours (a bumper's seat showing a chassis nearly its colour) nor the
+        outline alone pass their thresholds ... unless its own colours say, clearly, that it
+        is there (a battery whose outline a slightly wrong pose explains better without it)."""
+        for p in list(self.won):
+            if p != winner:
+                self.won.pop(p)
+        if winner is not None and counts:
+            self.won.setdefault(winner, [i, 0])[1] += 1
+        for p in colour_present:
+            self.won.pop(p, None)
+            self.beaten.pop(p, None)
+
+    def gone_by_outline(self, wins: int, frames_below: int) -> list[tuple[str, int]]:
+        """(part, first frame) of the parts the outline evidence now says have gone; their
+        counts start again."""
+        gone = [(p, first) for p, (first, n) in self.won.items()
+                if n >= wins and p in self.present]
+        gone += [(p, first) for p, (first, n) in self.beaten.items()
+                 if n >= frames_below and p in self.present]
+        for p, _ in gone:
+            self.beaten.pop(p, None)
+            self.won.pop(p, None)
+        return gone
+
+    def forget_removed(self, pid: str, gone: set[str]) -> None:
+        """``pid`` and the parts inferred with it have left: nothing of them is judged any
+        more, and the hands' overlap starts again for the next removal's inferences."""
+        self.present -= gone | {pid}
+        self.undetectable -= gone
+        self.colourless -= gone
+        for p in gone | {pid}:
+            self.detector.forget(p)
+        self.overlap = {p: 0.0 for p in self.overlap}
+        self.overlap_t = dict(self.overlap)
+        self.suspects.discard(pid)
+
+    def restart_levels(self, learned: np.ndarray, index: dict[str, int]) -> None:
+        """Every present part's colour model and reference level start again (after a large
+        part has gone: the light on what is left changed, and what it hid was judged on the
+        few pixels that showed through)."""
+        for q in self.present:
+            learned[index[q]] = False
+            self.reference[q] = []
+            self.early[q] = []
+            self.evidence[q] = []
+            self.colourless.discard(q)
+
+    def leftover_steps(self, step_groups: Sequence[Sequence[str]], ids: Sequence[str]
+                       ) -> tuple[list[list[str]], dict[str, int]]:
+        """Whatever is still there at the first frame was placed before the video began (or
+        was never seen leaving): the video says nothing of when, so the steps (the
+        author's, else the planner's) place it among what was seen, one step per group.
+        Returns those groups and each grouped part's step."""
+        order = {p: i for i, g in enumerate(step_groups) for p in g}
+        rest: list[list[str]] = []
+        for p in sorted(self.present, key=lambda q: (order.get(q, len(order)), ids.index(q))):
+            if rest and order.get(p, -1) == order.get(rest[-1][0], -2):
+                rest[-1].append(p)
+            else:
+                rest.append([p])
+        return rest, order
+
+    def removal_frames(self, events: Sequence[Event]) -> dict[str, int]:
+        """Each removed part's removal frame (+1: the first frame it is gone, forwards), the
+        inferred ones at the removal that inferred them."""
+        out = {p: f + 1 for p, f, _ in events}
+        for _, f, inferred in events:
+            for group in inferred:
+                for q in group:
+                    out.setdefault(q, f + 1)
+        return out
+
+
+@dataclass
+class FrameState:
+    """One frame of the pass: what its steps read and find, handed from step to step."""
+
+    i: int  # the frame, in the video
+    done: int  # frames passed before it: the pass's clock
+    img: np.ndarray  # BGR, working size
+    hands: np.ndarray  # hands and tools (bool), excluded from everything
+    full: RigidModel  # the model of the parts present when the frame began
+    free: set[str]  # the parts that could leave now (PassState.free_parts)
+    cands: list[str] = field(default_factory=list)  # one tracking hypothesis each
+    prev: np.ndarray = field(default_factory=_no_pixels)  # the previous frame's pose
+    conf: float = 0.0  # the tracker's confidence in the frame's pose
+    winner: str | None = None  # the part whose hypothesis gave the pose
+    # the outline says they are there: without them the model fits clearly worse
+    outline_present: set[str] = field(default_factory=set)
+    # the part evidence, at the stats resolution
+    part_index: np.ndarray = field(default_factory=_no_pixels)
+    small_hands: np.ndarray = field(default_factory=_no_pixels)
+    bins: np.ndarray = field(default_factory=_no_pixels)
+    stats: dict[int, PartStats] = field(default_factory=dict)
+    total_px: int = 0
+    observations: dict[str, PartObservation] = field(default_factory=dict)
+    why: dict[str, str] = field(default_factory=dict)  # for the trace
+    touched_now: set[str] = field(default_factory=set)  # judged, hand pixels on them
+    below_uncounted: set[str] = field(default_factory=set)  # look gone, hands near/outline
+    colour_present: set[str] = field(default_factory=set)  # its colours say it is there

@@ -18,11 +18,11 @@ import cv2
 import numpy as np
 
 from extractor.output.labels import mask_stats
-from extractor.pipeline.fall_time import fall_frame, free_from, place_by_fall, retime_late
+from extractor.pipeline.fall_time import fall_frame, free_from
 from extractor.pipeline.hands import HandsAhead
 from extractor.pipeline.part_colours import colour_bins, may_learn
 from extractor.pipeline.pass_state import FrameState, PartStats, PassState
-from extractor.pipeline.recovered import RecoveredSequence, assemble_steps, removal_onset
+from extractor.pipeline.recovered import removal_onset
 from extractor.pipeline.regions import bboxes_px, hand_near_box, hands_near
 from extractor.vision.inference import infer_hidden_removals
 from extractor.vision.removal import PartObservation, Verdict
@@ -186,32 +186,14 @@ class BackwardPass:
     def record_hand_visits(self, f: FrameState) -> None:
         """The hands' overlap with every present part's box, for ordering inferences, and
         the frames a hand visited each part (fall_time.py counts a fall only next to one)."""
-        s, st, ex = self.s, self.st, self.ex
+        st, ex = self.st, self.ex
         if not st.hand_stats[f.i][0]:
             return
         pids = list(st.present)
         sel = [ex.index[p] for p in pids]
-        hands = f.hands
-        for pid, box in zip(pids, bboxes_px(ex.k, st.pose, ex.part_lo[sel], ex.part_hi[sel]),
-                            strict=True):
-            if box is None:
-                continue
-            x0, y0, x1, y1 = box
-            cover = float(hands[y0:y1, x0:x1].mean())
-            st.overlap[pid] += cover
-            # a visit: a hand on or next to the box (the hand holding the screwdriver that
-            # takes a taillight out is a tool's length away)
-            m = max(s.touch_px, x1 - x0, y1 - y0)
-            if cover > 0 or hands[max(0, y0 - m):y1 + m, max(0, x0 - m):x1 + m].any():
-                tl = st.touches.setdefault(pid, [])
-                tl.append(f.i)
-                if len(tl) > 2000:  # bounded: the last ~minute of visits
-                    del tl[:1000]
-                if ex.trace is not None:
-                    ex.trace(f.i, {"~touch": pid})
-            st.overlap_t[pid] += cover * f.done
-            if ex.trace is not None and cover > 0:
-                ex.trace(f.i, {"~cover": f"{pid}={cover:.2f}"})
+        boxes = bboxes_px(ex.k, st.pose, ex.part_lo[sel], ex.part_hi[sel])
+        st.record_hand_visits(f.i, f.done, f.hands, zip(pids, boxes, strict=True),
+                              self.s.touch_px, ex.trace)
 
     def judge_parts(self, f: FrameState) -> None:
         """Every present part, in name order: how it can be judged in this view, and, where
@@ -407,20 +389,3 @@ class BackwardPass:
             # parts it hid (seats under a shell) were judged on the few pixels that showed
             # through, and the light on what is left changed (the shell's shadow is gone)
             st.restart_levels(ex.colours.learned, ex.index)
-
-    # -- the result ----------------------------------------------------------------------
-    def result(self, n_frames: int) -> RecoveredSequence:
-        """The recovered sequence once every frame (or every part) has been passed."""
-        st, ex = self.st, self.ex
-        poses, confs = st.poses, st.confs
-        # Frames before the first part arrived show no object: the camera pose is carried on
-        # from the last tracked frame with confidence 0 (the poses cover every frame).
-        for f in range(min(poses) - 1, -1, -1):
-            poses[f], confs[f] = poses[f + 1].copy(), 0.0
-        rest, order = st.leftover_steps(ex.step_groups, ex.ids)
-        events, alone = place_by_fall(retime_late(st.events, st.late), st.fall_of)
-        seq = assemble_steps(events, rest, n_frames, alone, order if order else None)
-        never_judged = set(ex.ids) - st.seen_big
-        return RecoveredSequence(seq, poses, confs, st.removal_frames(events),
-                                 never_judged | st.colourless, st.registrations, ex.register_s,
-                                 st.hand_stats)

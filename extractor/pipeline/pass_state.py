@@ -9,12 +9,14 @@ nothing but this state (no GL, no tracker): they keep the per-frame steps short.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from extractor.output.labels import Circle
+from extractor.pipeline.fall_time import place_by_fall, retime_late
+from extractor.pipeline.recovered import RecoveredSequence, assemble_steps
 from extractor.vision.inference import BlockerSets, is_free
 from extractor.vision.removal import PartObservation, RemovalDetector
 from extractor.vision.silhouette import RigidModel
@@ -24,6 +26,7 @@ from extractor.vision.silhouette import RigidModel
 # box (y0, y1, x0, x1 inclusive)
 PartStats = tuple[int, bool, bool, float, float, tuple[int, int, int, int]]
 Event = tuple[str, int, list[list[str]]]  # (part, frame, the steps inferred before it)
+Trace = Callable[[int, dict[str, str]], None]  # SequenceExtractor.trace
 
 
 def _no_pixels() -> np.ndarray:
@@ -98,6 +101,31 @@ class PassState:
         return {p for p in holding_back | (self.slivers & self.present)
                 if is_free(p, holding_back, blockers)}
 
+    def record_hand_visits(self, i: int, done: int, hands: np.ndarray,
+                           boxes: Iterable[tuple[str, tuple[int, int, int, int] | None]],
+                           touch_px: int, trace: Trace | None) -> None:
+        """Frame ``i``'s hands over each part's image box (x0, y0, x1, y1; None: not in
+        view): their cover adds to the overlap, and a hand on or near the box is a visit."""
+        for pid, box in boxes:
+            if box is None:
+                continue
+            x0, y0, x1, y1 = box
+            cover = float(hands[y0:y1, x0:x1].mean())
+            self.overlap[pid] += cover
+            # a visit: a hand on or next to the box (the hand holding the screwdriver that
+            # takes a taillight out is a tool's length away)
+            m = max(touch_px, x1 - x0, y1 - y0)
+            if cover > 0 or hands[max(0, y0 - m):y1 + m, max(0, x0 - m):x1 + m].any():
+                tl = self.touches.setdefault(pid, [])
+                tl.append(i)
+                if len(tl) > 2000:  # bounded: the last ~minute of visits
+                    del tl[:1000]
+                if trace is not None:
+                    trace(i, {"~touch": pid})
+            self.overlap_t[pid] += cover * done
+            if trace is not None and cover > 0:
+                trace(i, {"~cover": f"{pid}={cover:.2f}"})
+
     def count_beaten(self, i: int, cands: Sequence[str], confidences: Sequence[float],
                      margin: float) -> None:
         """A model without part p that explains the outline clearly better than the whole
@@ -161,8 +189,24 @@ class PassState:
             self.evidence[q] = []
             self.colourless.discard(q)
 
-    def leftover_steps(self, step_groups: Sequence[Sequence[str]], ids: Sequence[str]
-                       ) -> tuple[list[list[str]], dict[str, int]]:
+    def recovered(self, n_frames: int, step_groups: Sequence[Sequence[str]],
+                  ids: Sequence[str], register_s: float) -> RecoveredSequence:
+        """The recovered sequence once every frame (or every part) has been passed."""
+        poses, confs = self.poses, self.confs
+        # Frames before the first part arrived show no object: the camera pose is carried on
+        # from the last tracked frame with confidence 0 (the poses cover every frame).
+        for f in range(min(poses) - 1, -1, -1):
+            poses[f], confs[f] = poses[f + 1].copy(), 0.0
+        rest, order = self._leftover_steps(step_groups, ids)
+        events, alone = place_by_fall(retime_late(self.events, self.late), self.fall_of)
+        seq = assemble_steps(events, rest, n_frames, alone, order if order else None)
+        never_judged = set(ids) - self.seen_big
+        return RecoveredSequence(seq, poses, confs, _removal_frames(events),
+                                 never_judged | self.colourless, self.registrations, register_s,
+                                 self.hand_stats)
+
+    def _leftover_steps(self, step_groups: Sequence[Sequence[str]], ids: Sequence[str]
+                        ) -> tuple[list[list[str]], dict[str, int]]:
         """Whatever is still there at the first frame was placed before the video began (or
         was never seen leaving): the video says nothing of when, so the steps (the
         author's, else the planner's) place it among what was seen, one step per group.
@@ -176,15 +220,16 @@ class PassState:
                 rest.append([p])
         return rest, order
 
-    def removal_frames(self, events: Sequence[Event]) -> dict[str, int]:
-        """Each removed part's removal frame (+1: the first frame it is gone, forwards), the
-        inferred ones at the removal that inferred them."""
-        out = {p: f + 1 for p, f, _ in events}
-        for _, f, inferred in events:
-            for group in inferred:
-                for q in group:
-                    out.setdefault(q, f + 1)
-        return out
+
+def _removal_frames(events: Sequence[Event]) -> dict[str, int]:
+    """Each removed part's removal frame (+1: the first frame it is gone, forwards), the
+    inferred ones at the removal that inferred them."""
+    out = {p: f + 1 for p, f, _ in events}
+    for _, f, inferred in events:
+        for group in inferred:
+            for q in group:
+                out.setdefault(q, f + 1)
+    return out
 
 
 @dataclass

@@ -17,6 +17,9 @@ Per frame, from the last (assembled) to the first:
    cannot be judged: it must not hold a large part's removal back for the rest of the
    video because it was once seen close up.
 When tracking confidence stays low (a cut, a lost track), the model is registered again.
+
+Here: the settings and the extractor (models, renderers, registration, per-part statistics);
+one frame's steps are backward_pass.py, what the pass carries between frames pass_state.py.
 """
 
 from __future__ import annotations
@@ -50,10 +53,7 @@ from extractor.pipeline.register import FirstPose, register_first
 from extractor.render.renderer import Light, MeshPart, PartRenderer
 from extractor.vision.camera import Intrinsics
 from extractor.vision.registration import Registrar, RegistrationError
-from extractor.vision.removal import (
-    RemovalDetector,
-    RemovalSettings,
-)
+from extractor.vision.removal import RemovalDetector, RemovalSettings
 from extractor.vision.silhouette import RigidModel, rigid_model_from_parts
 from extractor.vision.tracker import RegionTracker, TrackerSettings
 
@@ -306,7 +306,7 @@ class SequenceExtractor:
             if progress is not None:
                 progress(done + 1, n_frames)
         frames.close()
-        return frames.result(n_frames)
+        return state.recovered(n_frames, self.step_groups, self.ids, self.register_s)
 
     def _start(self, n_frames: int, frame: Callable[[int], np.ndarray]) -> PassState:
         """The pass's state at the last frame: the assembled object registered there, the

@@ -19,8 +19,8 @@ from git into this process) and on the current code, interleaved, medians of ``-
 the tracker's track_step (every hypothesis of every frame), the part colour models' update,
 the GL silhouette masks (the pass's poses, random part subsets, frame size) and the
 per-part index image (the baseline is extractor.render.PartRenderer, which the pass used
-before gl_masks.PartIndexRenderer). Printed: ms per call, ratio new/baseline, and whether
-every output is bit-identical.
+before render.part_index.PartIndexRenderer). Printed: ms per call, ratio new/baseline, and
+whether every output is bit-identical.
 """
 
 from __future__ import annotations
@@ -157,8 +157,9 @@ def bench_backward_pass(video_dir: Path, start: int, rev: str, reps: int) -> Non
     from extractor.pipeline import part_colours as colours_now
     from extractor.pipeline import sequence as sq
     from extractor.pipeline.colours import part_colours
-    from extractor.pipeline.gl_masks import GLMaskRenderer, PartIndexRenderer
+    from extractor.pipeline.gl_masks import GLMaskRenderer
     from extractor.pipeline.hands import default_hand_segmenter
+    from extractor.render.part_index import PartIndexRenderer
     from extractor.render.renderer import Light, PartRenderer
     from extractor.render.renderer import MeshPart as RenderPart
     from extractor.vision import tracker as tracker_now

@@ -37,7 +37,6 @@ from extractor.output.package import (
 from extractor.output.texture import TextureBaker, UnwrappedPart, unwrap_part
 from extractor.pipeline.animation import main_motion, step_animations
 from extractor.pipeline.colours import part_colours
-from extractor.pipeline.gl_masks import PartIndexRenderer
 from extractor.pipeline.hands import VideoHands, default_hand_segmenter
 from extractor.pipeline.sequence import (
     RecoveredSequence,
@@ -46,6 +45,7 @@ from extractor.pipeline.sequence import (
     merge_by_plan,
     stderr_progress,
 )
+from extractor.render.part_index import PartIndexRenderer
 from extractor.render.renderer import Light, MeshPart, PartRenderer
 from extractor.vision.camera import Intrinsics, load_intrinsics
 from extractor.vision.video import DEFAULT_WORK_WIDTH, FrameStore
@@ -117,7 +117,7 @@ class _PoseRenderer:
                   for p in model.parts]
         self.r = PartRenderer(ctx, meshes, k.width, k.height)
         # the labels read only the part index: the same pixels at about a third of the time
-        # on llvmpipe (gl_masks.PartIndexRenderer)
+        # on llvmpipe (render.part_index.PartIndexRenderer)
         self.index_r = PartIndexRenderer(ctx, meshes, k.width, k.height)
         # each part's bounding box (8 corners, model frame, as the GL vertices), for
         # ``covering``

@@ -38,7 +38,7 @@ from extractor.geometry.graph import AssemblyGraph
 from extractor.geometry.model import AssemblyModel
 from extractor.pipeline.backward_pass import BackwardPass
 from extractor.pipeline.colours import colour_agreement
-from extractor.pipeline.gl_masks import GLMaskRenderer, PartIndexRenderer
+from extractor.pipeline.gl_masks import GLMaskRenderer
 from extractor.pipeline.hands import fit_schedule
 from extractor.pipeline.part_colours import PartColourModels
 from extractor.pipeline.pass_state import PartStats, PassState
@@ -50,6 +50,7 @@ from extractor.pipeline.recovered import (
 )
 from extractor.pipeline.regions import grounded_blockers
 from extractor.pipeline.register import FirstPose, register_first
+from extractor.render.part_index import PartIndexRenderer
 from extractor.render.renderer import Light, MeshPart, PartRenderer
 from extractor.vision.camera import Intrinsics
 from extractor.vision.registration import Registrar, RegistrationError
@@ -150,7 +151,7 @@ class SequenceExtractor:
         # of the pixels to read back from GL and to histogram, the same decisions
         self.ks = k.scaled(max(1, k.width // self.settings.stats_downscale),
                            max(1, k.height // self.settings.stats_downscale))
-        # only the part index is read: the index-only renderer (gl_masks.py), the same
+        # only the part index is read: the index-only renderer (render/part_index.py), the same
         # pixels at about a third of PartRenderer's time on llvmpipe
         self.stats_renderer = PartIndexRenderer(
             ctx, [MeshPart(p.vertices, p.faces, name=p.name) for p in self.rigid.parts],

@@ -159,7 +159,7 @@ def test_indexed_masks_equal_the_triangle_soup_masks(gl) -> None:  # type: ignor
 
 
 def test_part_index_renderer_equals_part_renderer(gl) -> None:  # type: ignore[no-untyped-def]
-    from extractor.pipeline.gl_masks import PartIndexRenderer
+    from extractor.render.part_index import PartIndexRenderer
     from extractor.render.renderer import Light, PartRenderer
     from extractor.render.renderer import MeshPart as RenderPart
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import replace
-from functools import partial
 from typing import TYPE_CHECKING
 
 import cv2
@@ -23,7 +22,6 @@ from extractor.pipeline.fall_time import fall_frame, free_from
 from extractor.pipeline.hands import HandsAhead
 from extractor.pipeline.part_colours import colour_bins, may_learn
 from extractor.pipeline.pass_state import FrameState, PartStats, PassState
-from extractor.pipeline.pose_hold import holds_pose, newton_schedule, outline_winner_held
 from extractor.pipeline.recovered import removal_onset
 from extractor.pipeline.regions import bboxes_px, hand_near_box, hands_near
 from extractor.vision.inference import infer_hidden_removals
@@ -41,10 +39,9 @@ class BackwardPass:
         self.ex, self.frame, self.st = ex, frame, state
         self.s = ex.settings
         self.rs = ex.settings.removal
-        # the Newton schedules after a confident frame (pose_hold.newton_schedule)
+        # the short Newton schedule for the frame after a confident one
         self.slow = ex.tracker.settings
         self.fast = replace(self.slow, scales_px=self.s.confident_scales_px)
-        self.turning = replace(self.slow, scales_px=self.s.turning_scales_px)
         self.ahead = HandsAhead(ex._segment_hands, frame)  # the next frame's hands, segmented
 
     def step(self, i: int, done: int) -> None:
@@ -99,10 +96,7 @@ class BackwardPass:
         f.prev = st.pose
         results = ex.tracker.track_step(f.img, hyps, st.pose, exclusion=f.hands)
         best = max(range(len(results)), key=lambda j: results[j].confidence)
-        # the assembly without p clearly better than the whole: evidence p has gone, counted
-        # once the frame's hands on each part are known (apply_removals)
-        f.beating = {p for j, p in enumerate(f.cands, start=1)
-                     if results[j].confidence >= results[0].confidence + s.hypothesis_evidence}
+        st.count_beaten(f.i, f.cands, [r.confidence for r in results], s.hypothesis_evidence)
         # ... and the outline can also say a part is there: without it the model fits
         # clearly worse (a thin grille looks gone where a missing bumper drags the
         # whole model's pose a few pixels off); its colours are not trusted then
@@ -128,23 +122,24 @@ class BackwardPass:
             # a hand over much of the outline can pull the contour away; the camera moves
             # slowly, so the previous pose is kept when it explains the frame better ...
             held = self.ex.tracker.confidence(f.img, f.full, f.prev, f.hands)
-            # ... and while a hand moves a large part the camera pose is held (holds_pose)
+            # ... and while a hand moves a large part nothing explains the frame well (the
+            # part is neither in its seat nor gone): the camera pose is held until the
+            # part has left or is back, instead of following the part's contour
+            # ... the hold lasts while the handled part is still thought present (in the
+            # hand, it moves with the hand, not with the camera); once it has been seen
+            # gone, while the hand is still over the object (carrying the part across
+            # it) or the held pose explains the frame at least as well as the update
             in_hand = bool(st.held_parts & st.present)
-            holding = holds_pose(st.hold_run, st.handled, held, f.conf, in_hand,
-                                 partial(hands_near, f.hands, st.footprint), s,
-                                 alone=len(st.present) == 1)
+            holding = (st.handled >= s.handled_share_hold or (st.hold_run > 0 and (
+                in_hand or held >= f.conf or hands_near(f.hands, st.footprint) > 0.02))) \
+                and st.hold_run < s.hold_max_frames
             if holding and st.hold_run == 0:  # the large part(s) being moved
                 st.held_parts = {q for q, sh in st.touched_share.items()
                                  if sh >= s.handled_share_hold} or \
                     {max(st.touched_share, key=st.touched_share.__getitem__)}
-            if self.ex.trace is not None:
-                self.ex.trace(f.i, {"~hold": f"update {f.conf:.2f} held {held:.2f} handled "
-                                    f"{st.handled:.2f} run {st.hold_run} holding {holding} "
-                                    f"parts {','.join(sorted(st.held_parts))}"})
             if held > f.conf + s.hold_margin or holding:
-                # (the winner is judged while f.conf is still the update's)
-                f.winner = outline_winner_held(f.winner, holding, held, f.conf, st.suspects, s)
                 st.pose, f.conf = f.prev, held
+                f.winner = None
         st.hold_run = st.hold_run + 1 if holding else 0
         return holding
 
@@ -168,8 +163,7 @@ class BackwardPass:
         else:
             st.low_run = 0
         st.poses[f.i], st.confs[f.i] = st.pose.copy(), f.conf
-        self.ex.tracker.settings = newton_schedule(f.conf, f.prev, st.pose, s, self.fast,
-                                                   self.turning, self.slow)
+        self.ex.tracker.settings = self.fast if f.conf > s.confident else self.slow
 
     # -- the evidence --------------------------------------------------------------------
     def measure(self, f: FrameState) -> None:
@@ -342,8 +336,6 @@ class BackwardPass:
         if f.winner is not None:
             ps = f.stats.get(ex.index[f.winner])
             counts = ps is None or ps[3] <= rs.max_hand_share
-        hand_share = {p: f.stats[ex.index[p]][3] for p in f.cands if ex.index[p] in f.stats}
-        st.count_beaten(f.i, f.cands, f.beating, hand_share, rs.max_hand_share)
         st.count_wins(f.i, f.winner, counts, f.colour_present)
         gone_by_outline = st.gone_by_outline(s.hypothesis_wins, rs.frames_below)
         for pid, at in st.detector.update(f.i, f.observations) + gone_by_outline:

@@ -126,12 +126,16 @@ class PassState:
             if trace is not None and cover > 0:
                 trace(i, {"~cover": f"{pid}={cover:.2f}"})
 
-    def count_beaten(self, i: int, cands: Sequence[str], beating: set[str],
-                     hand_share: dict[str, float], max_hand_share: float) -> None:
+    def count_beaten(self, i: int, cands: Sequence[str], confidences: Sequence[float],
+                     margin: float) -> None:
         """A model without part p that explains the outline clearly better than the whole
-        assembly, frame after frame, says p has gone (a wheel hub whose colours say little):
-        the second kind of evidence, counted like Eq. 1's (count_beaten)."""
-        count_beaten(self.beaten, cands, beating, i, hand_share, max_hand_share)
+        assembly (``confidences[0]``), frame after frame, says p has gone (a wheel hub whose
+        colours say little): the second kind of evidence, counted like Eq. 1's."""
+        for j, p in enumerate(cands, start=1):
+            if confidences[j] >= confidences[0] + margin:
+                self.beaten.setdefault(p, [i, 0])[1] += 1
+            else:
+                self.beaten.pop(p, None)
 
     def count_wins(self, i: int, winner: str | None, counts: bool,
                    colour_present: set[str]) -> None:
@@ -217,27 +221,6 @@ class PassState:
         return rest, order
 
 
-def count_beaten(beaten: dict[str, list[int]], cands: Sequence[str], beating: set[str],
-                 frame: int, hand_share: dict[str, float], max_hand_share: float) -> None:
-    """Count the frame for the outline's evidence that a part has gone: ``beaten`` holds,
-    per part, [first frame, frames in a row] its hypothesis (the assembly without it, one
-    of ``cands``) beat the whole assembly by ``hypothesis_evidence`` (``beating``).
-
-    A frame where hands cover more than ``max_hand_share`` of the part's footprint says
-    nothing either way, as it says nothing to its colours (Eq. 1 skips it too): the hand
-    over the part's outline is what the model without it fits better. On the car (seed 3,
-    frames 2105-2100) the hand carrying the front bumper away covered the whole grille and
-    the model without the grille beat the whole assembly by 0.2-0.26 five frames in a row:
-    the grille was taken for gone 365 frames before it left."""
-    for p in cands:
-        if hand_share.get(p, 0.0) > max_hand_share:
-            continue
-        if p in beating:
-            beaten.setdefault(p, [frame, 0])[1] += 1
-        else:
-            beaten.pop(p, None)
-
-
 def _removal_frames(events: Sequence[Event]) -> dict[str, int]:
     """Each removed part's removal frame (+1: the first frame it is gone, forwards), the
     inferred ones at the removal that inferred them."""
@@ -263,9 +246,6 @@ class FrameState:
     prev: np.ndarray = field(default_factory=_no_pixels)  # the previous frame's pose
     conf: float = 0.0  # the tracker's confidence in the frame's pose
     winner: str | None = None  # the part whose hypothesis gave the pose
-    # their hypotheses beat the full assembly by hypothesis_evidence (counted once the
-    # hands on each part are known: PassState.count_beaten)
-    beating: set[str] = field(default_factory=set)
     # the outline says they are there: without them the model fits clearly worse
     outline_present: set[str] = field(default_factory=set)
     # the part evidence, at the stats resolution

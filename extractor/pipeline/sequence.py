@@ -85,21 +85,6 @@ class SequenceSettings:
     stats_downscale: int = 2
     confident: float = 0.8  # above this, the next frame gets the short Newton schedule
     confident_scales_px: tuple[int, ...] = (4, 2, 1)
-    # ... and this one if the pose turned more than confident_turn_deg from the frame
-    # before: a turning camera (the follow camera's 1.5-2.4 deg a frame) outruns three
-    # steps, which fell behind over the car's bare chassis until the track was lost (seed
-    # 3); more fine steps, not the coarse first ones of the full schedule, which are less
-    # precise where the pose starts close (seed 1: median error 0.7 -> 1.3 deg with them)
-    turning_scales_px: tuple[int, ...] = (4, 2, 1, 1, 1, 1)
-    # off (360: no turn is that large, the short schedule after every confident frame, as on
-    # main; not inf, which the package's settings JSON could not hold): on the videos
-    # regenerated in session 5, 0.5 (with turning_scales_px) gave car1 19/19, car2 13/19 tau
-    # 0.991, car3 7/19 (lost in the body-shell hold, 1290 on) and, with the full schedule
-    # after turns, car1 4/19; off: 19/19, 13/19 tau 0.988, 14/19 tau 0.955. It only decides
-    # how the shell hold ends (the tracker's colour histograms differ with it), see
-    # pose_hold.outline_winner_held: until that hold is robust, no schedule can be judged
-    # on car3
-    confident_turn_deg: float = 360.0
     hypothesis_margin: float = 0.05  # a hypothesis must beat the full assembly by this
     # ... and by this, in frames_below evaluations in a row, to count as the part's removal
     hypothesis_evidence: float = 0.2

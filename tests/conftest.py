@@ -11,6 +11,7 @@ references; on failure the actual image and a diff go to ``tests/render/failures
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -46,17 +47,24 @@ def gl_context():  # type: ignore[no-untyped-def]
 _EGL_SHARED: dict[str, int | None] = {}
 
 
-def _egl_current_context() -> int | None:
-    """EGL's current context on this thread (0: none), or None when EGL cannot be asked."""
+@functools.cache
+def _egl_get_current_context() -> Callable[[], int | None] | None:
+    """libEGL's eglGetCurrentContext (looked up once), or None without libEGL."""
     import ctypes
     import ctypes.util
 
     name = ctypes.util.find_library("EGL")
     if name is None:
         return None
-    egl = ctypes.CDLL(name)
-    egl.eglGetCurrentContext.restype = ctypes.c_void_p
-    return int(egl.eglGetCurrentContext() or 0)
+    fn = ctypes.CDLL(name).eglGetCurrentContext
+    fn.restype = ctypes.c_void_p
+    return fn  # type: ignore[no-any-return]
+
+
+def _egl_current_context() -> int | None:
+    """EGL's current context on this thread (0: none), or None when EGL cannot be asked."""
+    fn = _egl_get_current_context()
+    return None if fn is None else int(fn() or 0)
 
 
 def _make_current(ctx) -> None:  # type: ignore[no-untyped-def]

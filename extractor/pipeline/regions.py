@@ -12,21 +12,30 @@ from extractor.vision.camera import Intrinsics
 _CORNERS = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], bool)
 
 
+def project_boxes(k: Intrinsics, T: np.ndarray, lo: np.ndarray, hi: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The image extents of the 3D boxes ``lo``, ``hi`` (P, 3) at pose T, in one projection
+    of their corners, unclipped: (u_min, v_min, u_max, v_max, behind), each (P,); ``behind``
+    marks a box with a corner not in front of the camera (its extent then bounds nothing)."""
+    corners = np.where(_CORNERS[None], hi[:, None, :], lo[:, None, :])  # (P, 8, 3)
+    pc = corners @ T[:3, :3].T + T[:3, 3]
+    behind = (pc[..., 2] <= 1e-6).any(axis=1)
+    z = np.where(pc[..., 2] > 1e-6, pc[..., 2], 1.0)
+    u = k.fx * pc[..., 0] / z + k.cx
+    v = k.fy * pc[..., 1] / z + k.cy
+    return u.min(axis=1), v.min(axis=1), u.max(axis=1), v.max(axis=1), behind
+
+
 def bboxes_px(k: Intrinsics, T: np.ndarray, lo: np.ndarray, hi: np.ndarray
               ) -> list[tuple[int, int, int, int] | None]:
     """Image boxes (x0, y0, x1, y1, exclusive ends, clipped to the image) of the 3D boxes
     ``lo``, ``hi`` (P, 3) at pose T, all in one projection; None for a box that reaches
     behind the camera or lies outside the image."""
-    corners = np.where(_CORNERS[None], hi[:, None, :], lo[:, None, :])  # (P, 8, 3)
-    pc = corners @ T[:3, :3].T + T[:3, 3]
-    bad = (pc[..., 2] <= 1e-6).any(axis=1)
-    z = np.where(pc[..., 2] > 1e-6, pc[..., 2], 1.0)
-    u = k.fx * pc[..., 0] / z + k.cx
-    v = k.fy * pc[..., 1] / z + k.cy
-    x0 = np.clip(np.floor(u.min(axis=1)), 0, k.width).astype(int)
-    x1 = np.clip(np.ceil(u.max(axis=1)), 0, k.width).astype(int)
-    y0 = np.clip(np.floor(v.min(axis=1)), 0, k.height).astype(int)
-    y1 = np.clip(np.ceil(v.max(axis=1)), 0, k.height).astype(int)
+    u0, v0, u1, v1, bad = project_boxes(k, T, lo, hi)
+    x0 = np.clip(np.floor(u0), 0, k.width).astype(int)
+    x1 = np.clip(np.ceil(u1), 0, k.width).astype(int)
+    y0 = np.clip(np.floor(v0), 0, k.height).astype(int)
+    y1 = np.clip(np.ceil(v1), 0, k.height).astype(int)
     return [None if bad[j] or x1[j] <= x0[j] or y1[j] <= y0[j]
             else (int(x0[j]), int(y0[j]), int(x1[j]), int(y1[j])) for j in range(len(lo))]
 

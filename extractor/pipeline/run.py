@@ -38,6 +38,7 @@ from extractor.output.texture import TextureBaker, UnwrappedPart, unwrap_part
 from extractor.pipeline.animation import main_motion, step_animations
 from extractor.pipeline.colours import part_colours
 from extractor.pipeline.hands import VideoHands, default_hand_segmenter
+from extractor.pipeline.regions import project_boxes
 from extractor.pipeline.sequence import (
     RecoveredSequence,
     SequenceExtractor,
@@ -53,7 +54,6 @@ from player.package import SourceVideo
 
 EXTRACTOR_VERSION = "0.1.0"
 _RIM = np.ones((5, 5), np.uint8)
-_BOX_CORNERS = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], bool)
 
 
 @dataclass(frozen=True)
@@ -119,13 +119,12 @@ class _PoseRenderer:
         # the labels read only the part index: the same pixels at about a third of the time
         # on llvmpipe (render.part_index.PartIndexRenderer)
         self.index_r = PartIndexRenderer(ctx, meshes, k.width, k.height)
-        # each part's bounding box (8 corners, model frame, as the GL vertices), for
-        # ``covering``
+        # each part's bounding box (model frame, from the GL vertices), for ``covering``
         self._slot = {p: i for i, p in enumerate(self.ids)}
-        self._corners = np.stack([
-            np.where(_BOX_CORNERS, v.max(0), v.min(0)) if len(v) else np.zeros((8, 3))
-            for v in (np.asarray(m.vertices, np.float32).reshape(-1, 3).astype(np.float64)
-                      for m in meshes)])
+        verts = [np.asarray(m.vertices, np.float32).reshape(-1, 3).astype(np.float64)
+                 for m in meshes]
+        self._lo = np.stack([v.min(0) if len(v) else np.zeros(3) for v in verts])
+        self._hi = np.stack([v.max(0) if len(v) else np.zeros(3) for v in verts])
 
     def render(self, pose: np.ndarray, visible: set[str]) -> tuple[np.ndarray, np.ndarray]:
         self.r.draw(self.k, pose, visible=np.array([p in visible for p in self.ids]),
@@ -154,14 +153,11 @@ class _PoseRenderer:
         if not is_target.any():
             return set(shown)
         T = np.asarray(pose, np.float64)
-        pc = self._corners[[self._slot[p] for p in order]] @ T[:3, :3].T + T[:3, 3]
-        z = pc[..., 2]
-        if not np.isfinite(pc).all() or float(z.min()) <= 1e-6:
+        rows = [self._slot[p] for p in order]
+        u0, v0, u1, v1, behind = project_boxes(self.k, T, self._lo[rows], self._hi[rows])
+        if not np.isfinite(T).all() or behind.any():
             return set(shown)
-        u = self.k.fx * pc[..., 0] / z + self.k.cx
-        v = self.k.fy * pc[..., 1] / z + self.k.cy
-        u0, u1 = u.min(1) - 2.0, u.max(1) + 2.0
-        v0, v1 = v.min(1) - 2.0, v.max(1) + 2.0
+        u0, u1, v0, v1 = u0 - 2.0, u1 + 2.0, v0 - 2.0, v1 + 2.0
         t_u0, t_u1 = u0[is_target].min(), u1[is_target].max()
         t_v0, t_v1 = v0[is_target].min(), v1[is_target].max()
         meets = (u0 <= t_u1) & (u1 >= t_u0) & (v0 <= t_v1) & (v1 >= t_v0)
@@ -254,7 +250,9 @@ def extract(video: Path, model_path: Path, out: Path, opts: ExtractOptions | Non
             raise
         # the texture's charts (xatlas lets go of the GIL) are unwrapped on a worker during
         # the pass: they depend on the model alone
-        unwrapping = _unwrap_beside(model, opts.texture_px)
+        # the parts' own colours: texture base and fallback (seeded by the model file)
+        base = part_colours(Path(model.source) if model.source else Path(), list(model.ids))
+        unwrapping = _unwrap_beside(model, opts.texture_px, base)
         with _stage(report, "decode video"):
             store = decoding.result()
         try:
@@ -281,7 +279,8 @@ def extract(video: Path, model_path: Path, out: Path, opts: ExtractOptions | Non
             renderer = _PoseRenderer(ctx, model, k)
             try:
                 steps, parts, textures = _outputs(model, graph, plan, seq, store, k, renderer,
-                                                  opts, report, prog, hands, unwrapping)
+                                                  opts, report, prog, hands, unwrapping,
+                                                  base)
             finally:
                 renderer.release()
             with _stage(report, "package"):
@@ -309,9 +308,9 @@ def _quiet_progress(label: str) -> None:
     return None
 
 
-def _unwrap_beside(model: AssemblyModel, texture_px: int) -> Future[list[UnwrappedPart]]:
+def _unwrap_beside(model: AssemblyModel, texture_px: int,
+                   base: dict[str, tuple[float, float, float]]) -> Future[list[UnwrappedPart]]:
     """Every part's texture chart (output.texture.unwrap_part), computed on a worker."""
-    base = part_colours(Path(model.source) if model.source else Path(), list(model.ids))
     pool = ThreadPoolExecutor(1, thread_name_prefix="unwrap")
     try:
         return pool.submit(lambda: [unwrap_part(p.id, p.mesh, base[p.id], texture_px)
@@ -341,7 +340,8 @@ def _settings_json(opts: ExtractOptions) -> dict[str, object]:
 def _outputs(model: AssemblyModel, graph: AssemblyGraph, plan: Plan, seq: RecoveredSequence,
              store: FrameStore, k: Intrinsics, renderer: _PoseRenderer, opts: ExtractOptions,
              report: ExtractReport, prog: Callable[[str], object],
-             hands: VideoHands, unwrapping: Future[list[UnwrappedPart]] | None = None
+             hands: VideoHands, unwrapping: Future[list[UnwrappedPart]],
+             base: dict[str, tuple[float, float, float]]
              ) -> tuple[list[StepOutput], list[PartOutput], dict[str, tuple[UnwrappedPart,
                                                                            np.ndarray]]]:
     info = store.info
@@ -357,8 +357,7 @@ def _outputs(model: AssemblyModel, graph: AssemblyGraph, plan: Plan, seq: Recove
     with _stage(report, "texture"):
         views = _texture_views(seq, opts.texture_views, opts.sequence.removal.t_track)
         report.texture_views = list(views)
-        base = part_colours(Path(model.source) if model.source else Path(), list(model.ids))
-        unwrapped = (unwrapping or _unwrap_beside(model, opts.texture_px)).result()
+        unwrapped = unwrapping.result()
         baker = TextureBaker(unwrapped)
         bar = prog("texture")
         shots = []  # per view what the baker needs; the renders are GL: this thread's

@@ -141,7 +141,6 @@ class BackwardPass:
                 st.pose, f.conf = f.prev, held
                 f.winner = None
         st.hold_run = st.hold_run + 1 if holding else 0
-        f.held = holding
         return holding
 
     def recover(self, f: FrameState, holding: bool) -> None:
@@ -201,15 +200,6 @@ class BackwardPass:
         it can, Eq. 1's observation of it."""
         for pid in sorted(self.st.present):
             p = f.stats.get(self.ex.index[pid])
-            if f.held and pid not in self.st.held_parts:
-                # the pose is the one from before a hand took a large part: the camera has
-                # moved on since, and only the part in the hand can be leaving; what the
-                # stale pose says of the others (a thin axle it misses by its width, many
-                # frames in a row) is no evidence, for Eq. 1 or for the fall clock
-                f.why[pid] = "held pose"
-                if p is not None and p[1] and p[3] > 0.0:
-                    f.touched_now.add(pid)  # a hand on it still counts for the hold
-                continue
             if p is None:
                 f.why[pid] = "unseen"
                 self.st.undetectable.add(pid)

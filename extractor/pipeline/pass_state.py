@@ -246,7 +246,6 @@ class FrameState:
     prev: np.ndarray = field(default_factory=_no_pixels)  # the previous frame's pose
     conf: float = 0.0  # the tracker's confidence in the frame's pose
     winner: str | None = None  # the part whose hypothesis gave the pose
-    held: bool = False  # the pose is the one held while a hand moves a large part
     # the outline says they are there: without them the model fits clearly worse
     outline_present: set[str] = field(default_factory=set)
     # the part evidence, at the stats resolution

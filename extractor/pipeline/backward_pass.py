@@ -21,7 +21,7 @@ from extractor.output.labels import mask_stats
 from extractor.pipeline.fall_time import fall_frame, free_from
 from extractor.pipeline.hands import HandsAhead
 from extractor.pipeline.part_colours import colour_bins, may_learn
-from extractor.pipeline.pass_state import FrameState, PartStats, PassState
+from extractor.pipeline.pass_state import FrameState, PartStats, PassState, looks_lost
 from extractor.pipeline.recovered import removal_onset
 from extractor.pipeline.regions import bboxes_px, hand_near_box, hands_near
 from extractor.vision.inference import infer_hidden_removals
@@ -149,9 +149,10 @@ class BackwardPass:
         s, st = self.s, self.st
         if f.conf > s.confident:
             st.good = 0.9 * st.good + 0.1 * f.conf
+        f.lost = looks_lost(f.conf, st.good, s.lost_confidence, s.lost_share)
         if holding:
             st.low_run = 0  # a held pose under a moving part is not a lost track
-        elif f.conf < max(s.lost_confidence, s.lost_share * st.good):
+        elif f.lost:
             st.low_run += 1
             if st.low_run >= s.lost_frames and f.done - st.last_try >= s.register_every:
                 st.last_try = f.done
@@ -215,7 +216,10 @@ class BackwardPass:
         enough to judge and to hold others back; False when it is too small to judge."""
         s, st, ex = self.s, self.st, self.ex
         n_px, big, solid, share, p_o, _ = p
-        if (1.0 - share) * n_px >= 4 and ex.colours.learned[ex.index[pid]]:
+        # ... not at a pose that does not explain the frame (f.lost): the footprint is not
+        # where the part is, and a thin part's falls there (an axle missed by its width
+        # while a held pose drifts from the moving camera) is no clock
+        if (1.0 - share) * n_px >= 4 and ex.colours.learned[ex.index[pid]] and not f.lost:
             # a clock for inferred and late-judged parts (fall_time.py), read once its
             # colours are known (before, P(O_k) is 0 whatever is there)
             ev = st.evidence.setdefault(pid, [])
@@ -263,6 +267,9 @@ class BackwardPass:
             f.why[pid] += " unlearned"
             return None
         ref = st.reference[pid]
+        if len(ref) < s.reference_frames and f.lost:
+            f.why[pid] += " lost"  # no level from a pose that misses the part
+            return None
         if len(ref) < s.reference_frames:
             # the part is known present (nothing can leave before it is judged): its own
             # P(O_k) sets the level removal is measured against
@@ -282,6 +289,15 @@ class BackwardPass:
         hist.append((f.i, p_o, level))
         if len(hist) > 64:
             del hist[:32]
+        if verdict is Verdict.BELOW and f.lost:
+            # a pose that does not explain the frame (f.lost) cannot say a part is missing:
+            # while a hold keeps the pose of some frames ago the camera moves on, and the
+            # footprints slide off what is still there (a thin axle first, by its width).
+            # The frame stays in the history (the onset of a removal seen once the pose is
+            # good again) and the part a suspect for the hypotheses
+            f.why[pid] += " lost"
+            f.below_uncounted.add(pid)
+            return None
         if verdict is Verdict.BELOW and pid in f.outline_present:
             f.why[pid] += " outline"
             f.below_uncounted.add(pid)

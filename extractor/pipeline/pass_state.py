@@ -221,6 +221,12 @@ class PassState:
         return rest, order
 
 
+def looks_lost(conf: float, good: float, lost_confidence: float, lost_share: float) -> bool:
+    """A pose whose confidence is under ``lost_confidence`` or under ``lost_share`` of the
+    running confidence of well-tracked frames (``good``): it no longer explains the frame."""
+    return conf < max(lost_confidence, lost_share * good)
+
+
 def _removal_frames(events: Sequence[Event]) -> dict[str, int]:
     """Each removed part's removal frame (+1: the first frame it is gone, forwards), the
     inferred ones at the removal that inferred them."""
@@ -246,6 +252,9 @@ class FrameState:
     prev: np.ndarray = field(default_factory=_no_pixels)  # the previous frame's pose
     conf: float = 0.0  # the tracker's confidence in the frame's pose
     winner: str | None = None  # the part whose hypothesis gave the pose
+    # the pose explains the frame too poorly to tell where the parts are (a held pose the
+    # camera has moved away from, a lost track): pass_state.looks_lost
+    lost: bool = False
     # the outline says they are there: without them the model fits clearly worse
     outline_present: set[str] = field(default_factory=set)
     # the part evidence, at the stats resolution

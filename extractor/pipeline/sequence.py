@@ -37,7 +37,7 @@ from scipy import ndimage
 from extractor.geometry.graph import AssemblyGraph
 from extractor.geometry.model import AssemblyModel
 from extractor.pipeline.backward_pass import BackwardPass
-from extractor.pipeline.colours import colour_agreement
+from extractor.pipeline.colours import colour_agreement, nearest_turn
 from extractor.pipeline.gl_masks import GLMaskRenderer
 from extractor.pipeline.hands import fit_schedule
 from extractor.pipeline.part_colours import PartColourModels
@@ -119,6 +119,11 @@ class SequenceSettings:
     hand_fit_span: int = 60  # frames before the last one used for the first hand fit
     hand_refit_every: int = 240
     register_rect: tuple[int, int, int, int] | None = None
+    # a re-registration turned more than 90 degrees from the tracked pose gives way to its
+    # 180-degree turn nearest the track (refined this many rounds) unless its colours agree
+    # with the frame better than that turn's by more than this (nearest_turn)
+    turn_refine_rounds: int = 3
+    turn_colour_margin: float = 0.02
 
 
 class SequenceExtractor:
@@ -232,11 +237,25 @@ class SequenceExtractor:
         visible = np.array([pid in present for pid in self.ids])
         a_new = colour_agreement(rgb, self.renderer, self.k, new, visible, hands)
         a_old = colour_agreement(rgb, self.renderer, self.k, current, visible, hands)
+        model = self._model_of(frozenset(present))
+        near = nearest_turn(new, current, model.centre)
+        if near is not new:
+            # the registration turned the object end for end against the track (a chassis
+            # whose two ends look alike): the camera turns slowly, so where the colours
+            # cannot tell the two apart, the turn nearer the tracked orientation is taken
+            self.tracker.init_histograms(img, self.masks(model, new, self.k), hands)
+            for _ in range(self.settings.turn_refine_rounds):
+                near = self.tracker.refine(img, model, near, hands).pose
+            a_near = colour_agreement(rgb, self.renderer, self.k, near, visible, hands)
+            if self.trace is not None:
+                self.trace(-1, {"~register": f"turned {a_new:.3f} nearer the track "
+                                             f"{a_near:.3f}"})
+            if a_near >= a_new - self.settings.turn_colour_margin:
+                new, a_new = near, a_near
         if self.trace is not None:
             self.trace(-1, {"~register": f"colours new {a_new:.3f} tracked {a_old:.3f}"})
         if a_new > a_old + 0.02:
             return new
-        model = self._model_of(frozenset(present))
         self.tracker.init_histograms(img, self.masks(model, current, self.k), hands)
         return current
 

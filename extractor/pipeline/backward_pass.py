@@ -289,12 +289,14 @@ class BackwardPass:
         hist.append((f.i, p_o, level))
         if len(hist) > 64:
             del hist[:32]
-        if verdict is Verdict.BELOW and f.lost:
+        if verdict is Verdict.BELOW and f.lost and p[0] < 0.5 * f.total_px:
             # a pose that does not explain the frame (f.lost) cannot say a part is missing:
             # while a hold keeps the pose of some frames ago the camera moves on, and the
             # footprints slide off what is still there (a thin axle first, by its width).
             # The frame stays in the history (the onset of a removal seen once the pose is
-            # good again) and the part a suspect for the hypotheses
+            # good again) and the part a suspect for the hypotheses. Not so for a part that
+            # is most of the object's footprint: the pose is its own, lost because it left
+            # (a chassis lifted away, with nothing but two unjudged small parts left)
             f.why[pid] += " lost"
             f.below_uncounted.add(pid)
             return None

@@ -40,6 +40,7 @@ def _frame(i: int, conf: float, good: float) -> FrameState:
     f.small_hands = np.zeros((40, 40), bool)
     f.stats = {0: (120, True, True, 0.0, -0.5, (2, 8, 2, 30)),
                1: (400, True, True, 0.0, 0.9, (20, 39, 20, 39))}
+    f.total_px = 520
     f.conf = conf
     f.lost = looks_lost(conf, good, s.lost_confidence, s.lost_share)
     return f
@@ -76,3 +77,18 @@ def test_at_a_tracked_pose_the_same_evidence_removes_the_part() -> None:
         gone += bp.st.detector.update(i, f.observations)
     assert gone[0] == ("axle", 90)  # after frames_below frames, from the first
     assert bp.st.evidence["axle"][0] == (90, -0.5)
+
+
+def test_at_a_lost_pose_a_part_that_is_most_of_the_object_is_counted_gone() -> None:
+    # the pose is the part's own (what is left besides it is too small to judge): lost
+    # because it left
+    bp = _pass()
+    gone = []
+    for i in range(90, 80, -1):
+        f = _frame(i, conf=0.3, good=0.85)
+        f.stats[0] = (1200, True, True, 0.0, -0.5, (2, 38, 2, 38))
+        f.total_px = 1600
+        bp.judge_parts(f)
+        assert f.observations["axle"].verdict is Verdict.BELOW
+        gone += bp.st.detector.update(i, f.observations)
+    assert gone[0] == ("axle", 90)

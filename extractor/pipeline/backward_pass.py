@@ -60,6 +60,24 @@ class BackwardPass:
     def close(self) -> None:
         self.ahead.close()
 
+    def finish(self) -> None:
+        """After the pass: a part still there whose own evidence fell next to a hand (a
+        steering column too thin to judge, its colours gone from its seat long before the
+        first frame) left at that fall, as a detected part judged late would be placed
+        (_remove); the others were placed before the video began (PassState.recovered)."""
+        st = self.st
+        if not self.s.fall_timing:
+            return
+        hidden = st.undetectable | st.colourless
+        for pid in sorted(st.present):
+            fell = fall_frame(st.evidence.get(pid, []), touches=st.touches.get(pid, []))
+            if fell is None:
+                continue
+            bound = free_from(pid, st.events, self.ex.blockers, hidden)
+            st.events.append((pid, 0, []))
+            st.late[pid] = fell if bound is None else min(fell, bound)
+            st.forget_removed(pid, set())
+
     # -- the pose ------------------------------------------------------------------------
     def read(self, i: int, done: int) -> FrameState:
         """The frame and its hands (segmented ahead, beside the previous frame's work, unless
@@ -289,14 +307,16 @@ class BackwardPass:
         hist.append((f.i, p_o, level))
         if len(hist) > 64:
             del hist[:32]
-        if verdict is Verdict.BELOW and f.lost and p[0] < 0.5 * f.total_px:
+        if verdict is Verdict.BELOW and f.lost and not (
+                f.conf < s.lost_confidence and p[0] >= 0.5 * f.total_px):
             # a pose that does not explain the frame (f.lost) cannot say a part is missing:
             # while a hold keeps the pose of some frames ago the camera moves on, and the
             # footprints slide off what is still there (a thin axle first, by its width).
             # The frame stays in the history (the onset of a removal seen once the pose is
-            # good again) and the part a suspect for the hypotheses. Not so for a part that
-            # is most of the object's footprint: the pose is its own, lost because it left
-            # (a chassis lifted away, with nothing but two unjudged small parts left)
+            # good again) and the part a suspect for the hypotheses. Not so where the pose
+            # finds nothing of the object at all (under lost_confidence) for a part that is
+            # most of its footprint: the object itself has gone (a chassis lifted away, with
+            # nothing but two unjudged small parts left)
             f.why[pid] += " lost"
             f.below_uncounted.add(pid)
             return None

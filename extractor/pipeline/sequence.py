@@ -325,6 +325,7 @@ class SequenceExtractor:
             frames.step(i, done)
             if progress is not None:
                 progress(done + 1, n_frames)
+        frames.finish()
         frames.close()
         return state.recovered(n_frames, self.step_groups, self.ids, self.register_s)
 

@@ -64,13 +64,17 @@ class BackwardPass:
         """After the pass: a part still there whose own evidence fell next to a hand (a
         steering column too thin to judge, its colours gone from its seat long before the
         first frame) left at that fall, as a detected part judged late would be placed
-        (_remove); the others were placed before the video began (PassState.recovered)."""
+        (_remove), also one seen before a large part's removal restarted its clock
+        (restart_levels: a chassis lifted away last); the others were placed before the
+        video began (PassState.recovered)."""
         st = self.st
         if not self.s.fall_timing:
             return
         hidden = st.undetectable | st.colourless
         for pid in sorted(st.present):
             fell = fall_frame(st.evidence.get(pid, []), touches=st.touches.get(pid, []))
+            if fell is None:
+                fell = st.fell_before.get(pid)  # seen before a large part's removal
             if fell is None:
                 continue
             bound = free_from(pid, st.events, self.ex.blockers, hidden)
@@ -308,14 +312,15 @@ class BackwardPass:
         if len(hist) > 64:
             del hist[:32]
         if verdict is Verdict.BELOW and f.lost and not (
-                f.conf < s.lost_confidence and p[0] >= 0.5 * f.total_px):
+                p_o < -level and p[0] >= 0.5 * f.total_px):
             # a pose that does not explain the frame (f.lost) cannot say a part is missing:
             # while a hold keeps the pose of some frames ago the camera moves on, and the
             # footprints slide off what is still there (a thin axle first, by its width).
             # The frame stays in the history (the onset of a removal seen once the pose is
-            # good again) and the part a suspect for the hypotheses. Not so where the pose
-            # finds nothing of the object at all (under lost_confidence) for a part that is
-            # most of its footprint: the object itself has gone (a chassis lifted away, with
+            # good again) and the part a suspect for the hypotheses. A pose that misses the
+            # object still overlaps it (P(O_k) a mix near 0); where the part that is most
+            # of the object's footprint shows clearly the colours of something else (under
+            # minus its level), the object itself has gone (a chassis lifted away, with
             # nothing but two unjudged small parts left)
             f.why[pid] += " lost"
             f.below_uncounted.add(pid)

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from extractor.output.labels import Circle
-from extractor.pipeline.fall_time import place_by_fall, retime_late
+from extractor.pipeline.fall_time import fall_frame, place_by_fall, retime_late
 from extractor.pipeline.recovered import RecoveredSequence, assemble_steps
 from extractor.vision.inference import BlockerSets, is_free
 from extractor.vision.removal import PartObservation, RemovalDetector
@@ -81,6 +81,8 @@ class PassState:
     events: list[Event] = field(default_factory=list)
     fall_of: dict[str, int] = field(default_factory=dict)  # inferred part -> its fall
     late: dict[str, int] = field(default_factory=dict)  # detected part -> a much earlier fall
+    # part still present -> the fall its evidence showed before restart_levels cleared it
+    fell_before: dict[str, int] = field(default_factory=dict)
 
     @classmethod
     def start(cls, ids: Sequence[str], pose: np.ndarray, footprint: np.ndarray,
@@ -183,6 +185,11 @@ class PassState:
         part has gone: the light on what is left changed, and what it hid was judged on the
         few pixels that showed through)."""
         for q in self.present:
+            # the fall clock starts again too; a fall it had seen is kept for a part that
+            # is never seen leaving afterwards (BackwardPass.finish)
+            fell = fall_frame(self.evidence.get(q, []), touches=self.touches.get(q, []))
+            if fell is not None:
+                self.fell_before[q] = fell
             learned[index[q]] = False
             self.reference[q] = []
             self.early[q] = []

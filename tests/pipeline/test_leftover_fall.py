@@ -44,3 +44,14 @@ def test_a_fall_with_no_hand_near_it_is_no_removal() -> None:
     bp = _pass({"column": fell}, {"column": [900]})
     bp.finish()
     assert bp.st.present == {"column"} and len(bp.st.events) == 1
+
+
+def test_a_fall_seen_before_the_levels_restarted_still_places_the_leftover() -> None:
+    # the column's evidence fell at ~700; then the chassis, lifted away last, restarted
+    # every level (and the fall clock) before the column could be judged again
+    fell = [(f, 0.9 if f > 700 else -0.5) for f in range(999, 400, -1)]
+    bp = _pass({"column": fell}, {"column": [702]})
+    bp.st.restart_levels(np.ones(1, bool), {"column": 0})
+    assert bp.st.evidence["column"] == []
+    bp.finish()
+    assert abs(bp.st.late["column"] - 700) <= 5 and not bp.st.present

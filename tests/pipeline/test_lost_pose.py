@@ -80,22 +80,22 @@ def test_at_a_tracked_pose_the_same_evidence_removes_the_part() -> None:
 
 
 def test_where_nothing_of_the_object_is_found_the_part_that_is_most_of_it_has_gone() -> None:
-    # the pose is the part's own (what is left besides it is too small to judge), and it
-    # finds nothing at all: the object has gone
+    # the pose is the part's own (what is left besides it is too small to judge), and its
+    # footprint shows clearly something else: the object has gone
     bp = _pass()
     gone = []
     for i in range(90, 80, -1):
         f = _frame(i, conf=0.05, good=0.85)
-        f.stats[0] = (1200, True, True, 0.0, -0.5, (2, 38, 2, 38))
+        f.stats[0] = (1200, True, True, 0.0, -0.9, (2, 38, 2, 38))
         f.total_px = 1600
         bp.judge_parts(f)
         assert f.observations["axle"].verdict is Verdict.BELOW
         gone += bp.st.detector.update(i, f.observations)
     assert gone[0] == ("axle", 90)
-    # ... but a pose that still finds the object, poorly, says nothing of it either
+    # ... but a pose that half misses it (a mix of its colours and others') says nothing
     bp = _pass()
-    f = _frame(80, conf=0.3, good=0.85)
-    f.stats[0] = (1200, True, True, 0.0, -0.5, (2, 38, 2, 38))
+    f = _frame(80, conf=0.05, good=0.85)
+    f.stats[0] = (1200, True, True, 0.0, -0.05, (2, 38, 2, 38))
     f.total_px = 1600
     bp.judge_parts(f)
     assert "axle" not in f.observations

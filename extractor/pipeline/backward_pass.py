@@ -215,6 +215,8 @@ class BackwardPass:
         enough to judge and to hold others back; False when it is too small to judge."""
         s, st, ex = self.s, self.st, self.ex
         n_px, big, solid, share, p_o, _ = p
+        if share > 0.0 and ex.colours.learned[ex.index[pid]]:
+            st.grasped.add(pid)  # it may leave with the hand from now on
         if (1.0 - share) * n_px >= 4 and ex.colours.learned[ex.index[pid]]:
             # a clock for inferred and late-judged parts (fall_time.py), read once its
             # colours are known (before, P(O_k) is 0 whatever is there)
@@ -263,21 +265,27 @@ class BackwardPass:
             f.why[pid] += " unlearned"
             return None
         ref = st.reference[pid]
-        if len(ref) < s.reference_frames:
-            # the part is known present (nothing can leave before it is judged): its own
-            # P(O_k) sets the level removal is measured against
-            ref.append(p_o)
-            if len(ref) == s.reference_frames and float(np.median(ref)) < s.min_reference:
-                st.colourless.add(pid)  # like a small part: inferred from the graph
-            f.why[pid] += " ref"
+        if pid not in f.free or not st.level_known(pid, s.reference_frames,
+                                                   s.grasp_reference_frames):
+            # the part is known present (blocked, or no hand has been on it since its
+            # colours were learned: it cannot have left): its own P(O_k) sets the level
+            # removal is measured against
+            if len(ref) < s.reference_frames:
+                st.add_reference(pid, p_o, s.reference_frames, s.min_reference)
+                f.why[pid] += " ref"
+            else:
+                f.why[pid] += " colourless" if pid in st.colourless else " blocked"
             return None
-        if pid in st.colourless or pid not in f.free:
-            f.why[pid] += " colourless" if pid in st.colourless else " blocked"
+        if pid in st.colourless:
+            f.why[pid] += " colourless"
             return None
         level = min(rs.t_removed, s.removal_share * float(np.median(ref)))
         if p_o >= s.colour_veto_share * float(np.median(ref)):
             f.colour_present.add(pid)
         verdict = Verdict.BELOW if p_o < level else Verdict.PRESENT
+        if verdict is Verdict.PRESENT and len(ref) < s.reference_frames:
+            # judged early (a hand has been on it) and still there: its level fills up
+            st.add_reference(pid, p_o, s.reference_frames, s.min_reference)
         hist = st.history.setdefault(pid, [])
         hist.append((f.i, p_o, level))
         if len(hist) > 64:
@@ -307,9 +315,11 @@ class BackwardPass:
             learn = []
             for p in st.present - st.suspects:
                 ps = f.stats.get(ex.index[p])
+                # once a hand has been on it, the few values from before are its level
+                frames = s.grasp_reference_frames if p in st.grasped else s.reference_frames
                 if ps is None or may_learn(ps[4], st.reference[p] or st.early[p],
                                            t_track=rs.t_track, share=s.learn_share,
-                                           frames=s.reference_frames):
+                                           frames=frames):
                     learn.append(ex.index[p])
             ex.colours.update(f.bins, f.part_index, ex._region(f.part_index),
                               np.array(learn, int), f.small_hands)

@@ -61,6 +61,9 @@ class PassState:
     # colour model keeps learning near (part_colours.may_learn)
     early: dict[str, list[float]] = field(default_factory=dict)
     touches: dict[str, list[int]] = field(default_factory=dict)  # frames a hand visited
+    # a hand has been on them since their colours were (re)learned: they may have left
+    # with it in any frame since, so their reference level stops being "surely there"
+    grasped: set[str] = field(default_factory=set)
     # hands' cover of each part's box since the last removal, and that weighted by the
     # pass's frame counter: the order of inferred removals (inference.py)
     overlap: dict[str, float] = field(default_factory=dict)
@@ -100,6 +103,25 @@ class PassState:
         holding_back = self.present - self.undetectable - self.colourless
         return {p for p in holding_back | (self.slivers & self.present)
                 if is_free(p, holding_back, blockers)}
+
+    def level_known(self, pid: str, frames: int, grasp_frames: int) -> bool:
+        """Whether ``pid``'s reference level is settled: its first ``frames`` values were
+        collected while it surely was there, or a hand has been on it (a part leaves only in
+        a hand: from the first touch on, the values that follow may show what was behind
+        it) and it has at least ``grasp_frames`` values from before that."""
+        ref = self.reference[pid]
+        return len(ref) >= frames or (pid in self.grasped and len(ref) >= grasp_frames)
+
+    def add_reference(self, pid: str, p_o: float, frames: int, min_reference: float) -> None:
+        """One more value of ``pid``'s reference level while it is known to be there; a
+        completed reference under ``min_reference`` means its colours cannot tell it from its
+        surroundings (colourless: inferred from the graph like a small part)."""
+        ref = self.reference[pid]
+        if len(ref) >= frames:
+            return
+        ref.append(p_o)
+        if len(ref) == frames and float(np.median(ref)) < min_reference:
+            self.colourless.add(pid)
 
     def record_hand_visits(self, i: int, done: int, hands: np.ndarray,
                            boxes: Iterable[tuple[str, tuple[int, int, int, int] | None]],
@@ -172,6 +194,7 @@ class PassState:
         self.present -= gone | {pid}
         self.undetectable -= gone
         self.colourless -= gone
+        self.grasped -= gone | {pid}
         for p in gone | {pid}:
             self.detector.forget(p)
         self.overlap = {p: 0.0 for p in self.overlap}
@@ -188,6 +211,7 @@ class PassState:
             self.early[q] = []
             self.evidence[q] = []
             self.colourless.discard(q)
+            self.grasped.discard(q)
 
     def recovered(self, n_frames: int, step_groups: Sequence[Sequence[str]],
                   ids: Sequence[str], register_s: float) -> RecoveredSequence:

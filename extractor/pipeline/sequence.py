@@ -104,6 +104,9 @@ class SequenceSettings:
     # min(t_removed, removal_share * reference), and a reference under min_reference means
     # its colours cannot tell it from its surroundings: it is inferred like a small part
     reference_frames: int = 12
+    # ... but a part leaves only in a hand: once a hand has been on it, its first this many
+    # values (if it has them) are its level, and later ones count only if it still looks there
+    grasp_reference_frames: int = 3
     # a part's colour model learns only in frames where its P(O_k) is at least
     # min(t_track, learn_share * reference); 0: every part learns in every confident frame
     learn_share: float = 0.8

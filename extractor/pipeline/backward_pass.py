@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from extractor.output.labels import mask_stats
-from extractor.pipeline.fall_time import fall_frame, free_from, reads_clock
+from extractor.pipeline.fall_time import fall_frame, free_from
 from extractor.pipeline.hands import HandsAhead
 from extractor.pipeline.part_colours import colour_bins, may_learn
 from extractor.pipeline.pass_state import FrameState, PartStats, PassState
@@ -217,8 +217,7 @@ class BackwardPass:
         n_px, big, solid, share, p_o, _ = p
         if share > 0.0 and ex.colours.learned[ex.index[pid]]:
             st.grasped.add(pid)  # it may leave with the hand from now on
-        if reads_clock(n_px, share, self.rs.max_hand_share) and \
-                ex.colours.learned[ex.index[pid]]:
+        if (1.0 - share) * n_px >= 4 and ex.colours.learned[ex.index[pid]]:
             # a clock for inferred and late-judged parts (fall_time.py), read once its
             # colours are known (before, P(O_k) is 0 whatever is there)
             ev = st.evidence.setdefault(pid, [])

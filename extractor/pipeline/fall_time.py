@@ -64,14 +64,6 @@ def fall_frame(series: Sequence[tuple[int, float]], early_n: int = 15, window: i
     return None
 
 
-def reads_clock(n_px: int, hand_share: float, max_hand_share: float) -> bool:
-    """Whether a frame's P(O_k) is a reading of a part's evidence clock: at least a few
-    pixels of it in view, and no more than ``max_hand_share`` of it under the hands (as for
-    Eq. 1, such a frame says nothing about the part: its P(O_k) is read on a few pixels at
-    the hand's edge, and a seat covered by a hand for a hundred frames would seem to fall)."""
-    return hand_share <= max_hand_share and (1.0 - hand_share) * n_px >= 4
-
-
 def place_by_fall(events: list[Event], fall_of: dict[str, int]
                   ) -> tuple[list[Event], set[str]]:
     """Events with each timed inferred part moved out of its group into an event of its own

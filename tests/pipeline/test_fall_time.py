@@ -4,13 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from extractor.pipeline.fall_time import (
-    fall_frame,
-    free_from,
-    place_by_fall,
-    reads_clock,
-    retime_late,
-)
+from extractor.pipeline.fall_time import fall_frame, free_from, place_by_fall, retime_late
 
 
 def _series(levels: list[tuple[int, float]], start: int = 1000, noise: float = 0.08,
@@ -124,24 +118,3 @@ def test_with_touches_a_fall_near_the_end_of_the_evidence_holds_for_what_is_left
     fell = fall_frame(s, touches=touch)
     assert fell is not None and abs(fell - 960) <= 4
     assert fall_frame(_series([(40, 0.9), (12, -0.8)]), touches=touch) is None  # too few
-
-
-def test_frames_mostly_under_a_hand_are_no_reading_of_the_clock() -> None:
-    # a seat 90 % under a hand for 100 frames reads low on the few pixels at the hand's
-    # edge; it is still there and leaves 200 frames later. Read with those frames, its
-    # evidence seems to fall under the hand; without them, it falls when it leaves.
-    rng = np.random.default_rng(1)
-    rows = [(1500 - j, 700, 0.0, 0.85) for j in range(30)]  # in view, no hand
-    rows += [(1470 - j, 700, 0.9, -0.2) for j in range(100)]  # under the hand
-    rows += [(1370 - j, 700, 0.0, 0.85) for j in range(200)]  # hand gone: there
-    rows += [(1170 - j, 700, 0.0, 0.05) for j in range(80)]  # it left
-    every = [(f, p + float(rng.normal(0, 0.05))) for f, _, _, p in rows]
-    read = [(f, p) for (f, n, sh, _), (_, p) in zip(rows, every, strict=True)
-            if reads_clock(n, sh, 0.5)]
-    touches = list(range(1470, 1370, -1)) + list(range(1190, 1150, -1))
-    fell_all = fall_frame(every, touches=touches)
-    assert fell_all is not None and fell_all > 1370  # the false fall under the hand
-    fell = fall_frame(read, touches=touches)
-    assert fell is not None and abs(fell - 1170) <= 4
-    assert not reads_clock(700, 0.6, 0.5) and not reads_clock(3, 0.0, 0.5)
-    assert reads_clock(700, 0.5, 0.5)

@@ -104,12 +104,6 @@ class PassState:
         return {p for p in holding_back | (self.slivers & self.present)
                 if is_free(p, holding_back, blockers)}
 
-    def carried(self, pid: str) -> bool:
-        """Whether ``pid`` is one of the large parts whose move holds the pose now: what a
-        hand carries hides the parts it passes, but the carried part is not hidden by
-        itself, so a hand near it does not make its "gone" doubtful."""
-        return self.hold_run > 0 and pid in self.held_parts
-
     def level_known(self, pid: str, frames: int, grasp_frames: int) -> bool:
         """Whether ``pid``'s reference level is settled: its first ``frames`` values were
         collected while it surely was there, or a hand has been on it (a part leaves only in

@@ -121,12 +121,3 @@ def test_a_low_completed_reference_is_colourless() -> None:
     assert "part" in st.colourless
     st.add_reference("part", 0.9, FRAMES, 0.25)  # complete: no more values
     assert len(st.reference["part"]) == FRAMES
-
-
-def test_only_the_part_whose_move_holds_the_pose_is_carried() -> None:
-    st = _state()
-    st.held_parts = {"part"}
-    assert not st.carried("part")  # no hold now
-    st.hold_run = 3
-    assert st.carried("part")
-    assert not st.carried("chassis")

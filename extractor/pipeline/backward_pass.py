@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from extractor.output.labels import mask_stats
-from extractor.pipeline.fall_time import fall_frame, free_from
+from extractor.pipeline.fall_time import fall_frame, free_from, mate_fall
 from extractor.pipeline.hands import HandsAhead
 from extractor.pipeline.part_colours import colour_bins, may_learn
 from extractor.pipeline.pass_state import FrameState, PartStats, PassState, looks_lost
@@ -429,6 +429,15 @@ class BackwardPass:
         if s.fall_timing:
             for q in gone:
                 fell = fall_frame(st.evidence.get(q, []), touches=st.touches.get(q, []))
+                if fell is not None:
+                    st.fall_of[q] = fell
+            # one without a fall goes with its step-mates inferred with it that have one (a
+            # pair of lights leaves together), unless its evidence says it was still there
+            own = {q: st.fall_of[q] for q in gone if q in st.fall_of}
+            for q in sorted(gone - own.keys()):
+                falls = [own[m] for m in ex.step_of.get(q, frozenset()) if m in own]
+                fell = mate_fall(st.evidence.get(q, []), falls,
+                                 present_share=s.colour_veto_share) if falls else None
                 if fell is not None:
                     st.fall_of[q] = fell
         st.forget_removed(pid, gone)

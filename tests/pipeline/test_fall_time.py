@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from extractor.pipeline.fall_time import fall_frame, free_from, place_by_fall, retime_late
+from extractor.pipeline.fall_time import (
+    fall_frame,
+    free_from,
+    mate_fall,
+    place_by_fall,
+    retime_late,
+)
 
 
 def _series(levels: list[tuple[int, float]], start: int = 1000, noise: float = 0.08,
@@ -118,3 +124,43 @@ def test_with_touches_a_fall_near_the_end_of_the_evidence_holds_for_what_is_left
     fell = fall_frame(s, touches=touch)
     assert fell is not None and abs(fell - 960) <= 4
     assert fall_frame(_series([(40, 0.9), (12, -0.8)]), touches=touch) is None  # too few
+
+
+def test_a_part_without_a_fall_takes_its_mates_unless_its_evidence_says_it_was_there() -> None:
+    # a taillight whose seat shows colours half like its own: its evidence halves when it
+    # goes (at 960), never below half its early level, so it has no fall of its own
+    half = _series([(40, 0.9), (60, 0.5)], noise=0.05)
+    assert fall_frame(half, touches=list(range(965, 950, -1))) is None
+    assert mate_fall(half, [955]) == 955  # its mate fell just after: it goes with it
+    # the first of the mates' falls after which it does not look there
+    assert mate_fall(half, [995, 955, 945]) == 955
+    # still clearly there after the mate's fall (it left later): no shared clock
+    assert mate_fall(half, [995]) is None
+    assert mate_fall(_series([(100, 0.9)], noise=0.05), [955]) is None
+    assert mate_fall(half, []) is None
+    # evidence that says nothing does not hold it back: never seen, seen only before the
+    # fall, colours never told it apart
+    assert mate_fall([], [955]) == 955
+    assert mate_fall(_series([(30, 0.9)]), [955]) == 955
+    assert mate_fall(_series([(100, 0.1)]), [955]) == 955
+
+
+def test_a_pair_timed_by_one_fall_is_placed_together_and_stays_one_step() -> None:
+    from extractor.pipeline.recovered import assemble_steps, merge_by_plan
+
+    events = [("spoiler", 1891, [["s1"]]), ("grille", 1702, []),
+              ("shell", 1447, [["tail_r"], ["tail_l"], ["head_l", "head_r"], ["screw"]])]
+    fall_of = {"tail_l": 1818, "head_l": 1637, "head_r": 1672}
+    out, alone = place_by_fall(events, fall_of)  # tail_r untimed: stays with the shell
+    assert [e[0] for e in out] == ["spoiler", "tail_l", "grille", "head_r", "head_l",
+                                   "shell"]
+    fall_of["tail_r"] = 1818  # its mate's fall (mate_fall)
+    out, alone = place_by_fall(events, fall_of)
+    assert [e[0] for e in out] == ["spoiler", "tail_l", "tail_r", "grille", "head_r",
+                                   "head_l", "shell"]
+    plan = [("shell", "screw"), ("head_l", "head_r"), ("grille",), ("tail_l", "tail_r"),
+            ("spoiler", "s1")]
+    steps = merge_by_plan(assemble_steps(out, [], 2334, alone), plan)
+    assert [set(s.parts) for s in steps] == [
+        {"shell", "screw"}, {"head_l", "head_r"}, {"grille"}, {"tail_l", "tail_r"},
+        {"spoiler", "s1"}]

@@ -150,7 +150,8 @@ class Scanner:
                 elif isinstance(record, wanted):
                     yield record
         except (McapError, struct.error, ValueError, zstandard.ZstdError, EOFError,
-                MemoryError, UnicodeDecodeError) as exc:
+                MemoryError, UnicodeDecodeError, OverflowError) as exc:
+            # OverflowError: a damaged length field the mcap reader passes on to read()
             self.truncated = True
             self.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
 

@@ -8,7 +8,7 @@ import math
 
 import jsonschema
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 
@@ -207,6 +207,7 @@ def test_truncated_file_yields_every_complete_chunk() -> None:
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(cut=st.integers(min_value=0, max_value=10_000), flip=st.integers(min_value=0))
+@example(cut=944, flip=6157)  # a chunk length flipped past what read() takes: OverflowError
 def test_damaged_files_never_raise(cut: int, flip: int) -> None:
     data = bytearray(_chunked_log(30))
     cut = min(cut, len(data))

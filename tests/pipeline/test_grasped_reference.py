@@ -16,25 +16,9 @@ import numpy as np
 from extractor.pipeline.part_colours import PartColourModels, colour_bins, may_learn
 from extractor.pipeline.pass_state import PassState
 from extractor.vision.removal import RemovalDetector
+from tests.pipeline.test_part_colour_learning import CHASSIS, PART, H, W, _frame, _index
 
-H, W = 48, 64
-PART, CHASSIS = 0, 1
 FRAMES, GRASP = 12, 3  # SequenceSettings.reference_frames, grasp_reference_frames
-
-
-def _frame(rng: np.random.Generator, part_grey: int) -> np.ndarray:
-    img = np.full((H, W, 3), 200.0)
-    img[8:40, 8:56] = 70.0
-    img[16:32, 24:40] = part_grey
-    img += rng.normal(0.0, 3.0, img.shape)
-    return np.clip(img, 0, 255).astype(np.uint8)
-
-
-def _index() -> np.ndarray:
-    idx = np.full((H, W), -1, np.int32)
-    idx[8:40, 8:56] = CHASSIS
-    idx[16:32, 24:40] = PART
-    return idx
 
 
 def _state() -> PassState:

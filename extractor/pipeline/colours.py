@@ -15,6 +15,7 @@ import trimesh
 
 from extractor.render.projection import IntrinsicsLike
 from extractor.render.renderer import Light, PartRenderer
+from extractor.vision.registration import rotation_error_deg
 
 GREY = (0.6, 0.6, 0.6)
 FLAT = Light(color_rgb=(0.0, 0.0, 0.0), ambient_rgb=(1.0, 1.0, 1.0))
@@ -88,17 +89,13 @@ def turned(pose: np.ndarray, centre: np.ndarray, axis: int) -> np.ndarray:
     return np.asarray(pose) @ T
 
 
-def rotation_deg(a: np.ndarray, b: np.ndarray) -> float:
-    """The angle (degrees) between the rotations of two poses."""
-    r = np.asarray(a)[:3, :3] @ np.asarray(b)[:3, :3].T
-    return float(np.degrees(np.arccos(np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0))))
-
-
 def nearest_turn(pose: np.ndarray, tracked: np.ndarray, centre: np.ndarray) -> np.ndarray:
     """``pose`` itself when its rotation is within 90 degrees of ``tracked``'s, else the one
     of its 180-degree turns about the model's own axes (through ``centre``) nearest it."""
-    if rotation_deg(pose, tracked) <= 90.0:
+    own = rotation_error_deg(pose, tracked)
+    if own <= 90.0:
         return pose
-    turns = [turned(pose, centre, a) for a in range(3)]
-    best = min(turns, key=lambda t: rotation_deg(t, tracked))
-    return best if rotation_deg(best, tracked) < rotation_deg(pose, tracked) else pose
+    best, angle = min(((t, rotation_error_deg(t, tracked))
+                       for t in (turned(pose, centre, a) for a in range(3))),
+                      key=lambda ta: ta[1])
+    return best if angle < own else pose

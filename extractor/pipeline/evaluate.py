@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from extractor.pipeline.sequence import RecoveredSequence
+from extractor.vision.registration import rotation_error_deg
 
 
 @dataclass(frozen=True)
@@ -69,11 +70,6 @@ def kendall_tau(a: dict[str, int], b: dict[str, int]) -> float:
                 disc += 1
     denom = math.sqrt((conc + disc + ta) * (conc + disc + tb))
     return (conc - disc) / denom if denom else 1.0
-
-
-def rotation_error_deg(A: np.ndarray, B: np.ndarray) -> float:
-    c = (np.trace(A[:3, :3] @ B[:3, :3].T) - 1.0) / 2.0
-    return math.degrees(math.acos(float(np.clip(c, -1.0, 1.0))))
 
 
 def translation_error(A: np.ndarray, B: np.ndarray, centre: np.ndarray) -> float:

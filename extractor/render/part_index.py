@@ -19,7 +19,7 @@ import moderngl
 import numpy as np
 
 from extractor.render.projection import IntrinsicsLike, opengl_projection
-from extractor.render.renderer import MeshPart, RenderOutput, part_poses
+from extractor.render.renderer import POSE_FETCH_GLSL, MeshPart, RenderOutput, part_poses
 
 
 def shown_runs(shown: Sequence[bool]) -> list[tuple[int, int]]:
@@ -54,9 +54,10 @@ def indexed_mesh(vertices: Sequence[np.ndarray], faces: Sequence[np.ndarray]
             np.asarray(first, np.int64))
 
 
-# The part-index image of PartRenderer: its vertex shader's position arithmetic, verbatim
-# (the same clip positions, so the same pixels), and a fragment shader that only writes the
-# index (PartRenderer's shades, textures and takes derivatives for its colour output).
+# The part-index image of PartRenderer: its vertex shader's position arithmetic (the shared
+# POSE_FETCH_GLSL and the same product: the same clip positions, so the same pixels), and a
+# fragment shader that only writes the index (PartRenderer's shades, textures and takes
+# derivatives for its colour output).
 _INDEX_VERT = """
 #version 330
 uniform mat4 u_proj;
@@ -64,12 +65,7 @@ uniform sampler2D u_table;
 in vec3 in_pos;
 in float in_part;
 flat out int v_part;
-void main() {
-    int p = int(in_part + 0.5);
-    vec4 r0 = texelFetch(u_table, ivec2(0, p), 0);
-    vec4 r1 = texelFetch(u_table, ivec2(1, p), 0);
-    vec4 r2 = texelFetch(u_table, ivec2(2, p), 0);
-    vec4 ph = vec4(in_pos, 1.0);
+void main() {""" + POSE_FETCH_GLSL + """
     vec3 v_pos_cam = vec3(dot(r0, ph), dot(r1, ph), dot(r2, ph));
     v_part = p;
     gl_Position = u_proj * vec4(v_pos_cam, 1.0);

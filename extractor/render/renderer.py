@@ -27,6 +27,16 @@ _TABLE_WIDTH = 8  # texels per part row: 3 pose rows, colour, flags, 3 spare
 
 TEX_NONE, TEX_UV, TEX_TRIPLANAR = 0, 1, 2
 
+# a vertex's part p, its pose rows r0..r2 (table row p, texels 0-2) and its homogeneous
+# model position ph: every shader that must put a part's pixels exactly where PartRenderer
+# does (part_index.py) starts from these lines
+POSE_FETCH_GLSL = """
+    int p = int(in_part + 0.5);
+    vec4 r0 = texelFetch(u_table, ivec2(0, p), 0);
+    vec4 r1 = texelFetch(u_table, ivec2(1, p), 0);
+    vec4 r2 = texelFetch(u_table, ivec2(2, p), 0);
+    vec4 ph = vec4(in_pos, 1.0);"""
+
 _VERTEX = """
 #version 330
 uniform mat4 u_proj;
@@ -43,13 +53,8 @@ out vec2 v_uv;
 flat out int v_part;
 flat out vec4 v_base;
 flat out vec4 v_flags;
-void main() {
-    int p = int(in_part + 0.5);
-    vec4 r0 = texelFetch(u_table, ivec2(0, p), 0);
-    vec4 r1 = texelFetch(u_table, ivec2(1, p), 0);
-    vec4 r2 = texelFetch(u_table, ivec2(2, p), 0);
+void main() {""" + POSE_FETCH_GLSL + """
     vec4 flags = texelFetch(u_table, ivec2(4, p), 0);
-    vec4 ph = vec4(in_pos, 1.0);
     v_pos_cam = vec3(dot(r0, ph), dot(r1, ph), dot(r2, ph));
     v_normal_cam = vec3(dot(r0.xyz, in_normal), dot(r1.xyz, in_normal), dot(r2.xyz, in_normal));
     v_pos_part = in_pos;

@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 from extractor.output.labels import mask_stats
+from extractor.pipeline.camera_motion import background_shift_px, grey_small
 from extractor.pipeline.fall_time import fall_frame, free_from, mate_fall
 from extractor.pipeline.hands import HandsAhead
 from extractor.pipeline.part_colours import colour_bins, may_learn
@@ -43,10 +44,13 @@ class BackwardPass:
         self.slow = ex.tracker.settings
         self.fast = replace(self.slow, scales_px=self.s.confident_scales_px)
         self.ahead = HandsAhead(ex._segment_hands, frame)  # the next frame's hands, segmented
+        self.prev_grey: np.ndarray | None = None  # the frame read before, grey, half size
+        self.shifts: list[float | None] = []  # the background's last shifts (camera_moves)
 
     def step(self, i: int, done: int) -> None:
         """Frame ``i``, the ``done``-th of the pass."""
         f = self.read(i, done)
+        self.background_shift(f)
         self.track(f)
         holding = self.hold(f)
         self.recover(f, holding)
@@ -147,14 +151,10 @@ class BackwardPass:
             # ... and while a hand moves a large part nothing explains the frame well (the
             # part is neither in its seat nor gone): the camera pose is held until the
             # part has left or is back, instead of following the part's contour
-            # ... the hold lasts while the handled part is still thought present (in the
-            # hand, it moves with the hand, not with the camera); once it has been seen
-            # gone, while the hand is still over the object (carrying the part across
-            # it) or the held pose explains the frame at least as well as the update
-            in_hand = bool(st.held_parts & st.present)
-            holding = (st.handled >= s.handled_share_hold or (st.hold_run > 0 and (
-                in_hand or held >= f.conf or hands_near(f.hands, st.footprint) > 0.02))) \
-                and st.hold_run < s.hold_max_frames
+            # ... for as long as a hand is there to move it (PassState.hold_lasts)
+            holding = st.hold_lasts(held, f.conf, lambda: hands_near(f.hands, st.footprint),
+                                    s.handled_share_hold, s.hold_max_frames, s.hold_hand_gap,
+                                    self.camera_moves)
             if holding and st.hold_run == 0:  # the large part(s) being moved
                 st.held_parts = {q for q, sh in st.touched_share.items()
                                  if sh >= s.handled_share_hold} or \
@@ -164,6 +164,33 @@ class BackwardPass:
                 f.winner = None
         st.hold_run = st.hold_run + 1 if holding else 0
         return holding
+
+    def background_shift(self, f: FrameState) -> None:
+        """The background's image motion since the frame read before (camera_motion.py),
+        outside the object's box grown by ``object_band_px`` and the hands; kept for the last
+        three frames (None: unknown, a plain table or a cut)."""
+        grey = grey_small(f.img)
+        shift = None
+        if self.prev_grey is not None:
+            fp = self.st.footprint
+            rows, cols = np.flatnonzero(fp.any(axis=1)), np.flatnonzero(fp.any(axis=0))
+            keep_out = f.hands.copy()
+            if rows.size:
+                m = self.s.object_band_px
+                keep_out[max(0, rows[0] - m):rows[-1] + m + 1,
+                         max(0, cols[0] - m):cols[-1] + m + 1] = True
+            shift = background_shift_px(self.prev_grey, grey, keep_out)
+        self.prev_grey = grey
+        self.shifts = [*self.shifts[-2:], shift]
+        if self.ex.trace is not None:
+            self.ex.trace(f.i, {"~camera": "unknown" if shift is None else f"{shift:.1f}px"})
+
+    def camera_moves(self) -> bool:
+        """Whether the background moved more than ``camera_moving_px`` a frame in the median
+        of the last three frames (one frame's jump, a flash or a blur, is no turn; unknown
+        counts as still)."""
+        known = [x for x in self.shifts if x is not None]
+        return len(known) >= 2 and float(np.median(known)) > self.s.camera_moving_px
 
     def recover(self, f: FrameState, holding: bool) -> None:
         """When the confidence stays low (a cut, a lost track), register again; then the

@@ -77,6 +77,7 @@ class PassState:
     touched_share: dict[str, float] = field(default_factory=dict)
     held_parts: set[str] = field(default_factory=set)  # large touched parts at hold start
     hold_run: int = 0
+    hand_gap: int = 0  # frames of the hold since a hand was last on a held part or near
     low_run: int = 0  # frames in a row the track looked lost
     good: float = 0.85  # running confidence of well-tracked frames
     last_try: int = 0  # the pass's frame counter at the last re-registration
@@ -105,6 +106,36 @@ class PassState:
         holding_back = self.present - self.undetectable - self.colourless
         return {p for p in holding_back | (self.slivers & self.present)
                 if is_free(p, holding_back, blockers)}
+
+    def hold_lasts(self, held_conf: float, update_conf: float, near: Callable[[], float],
+                   share_hold: float, max_frames: int, hand_gap: int,
+                   camera_moves: Callable[[], bool]) -> bool:
+        """Whether the camera pose is held in this frame (for at most ``max_frames``).
+
+        It starts when a hand is on a removable part covering ``share_hold`` of the object
+        (``handled``), unless the camera is moving then (``camera_moves()``: the pose must
+        follow the turn, and a held pose the camera turns away from makes the object's own
+        pixels outside the stale footprint look like hand, which would keep the hold going).
+        Once started it lasts while a hand is on a part held (``touched``) or hands cover
+        more than 2 % of the object's surroundings (``near()``: carrying the part across it),
+        and for ``hand_gap`` frames after that (a hand's mask has gaps); or while the held
+        pose explains the frame at least as well as the update. A part moves only in a
+        hand: with no hand at it nor near the object, what moves in the image is the camera
+        (a hold that lasted because the part was merely still thought present kept its pose
+        through camera turns, until the track was lost). The callables are evaluated only
+        when needed."""
+        if self.hold_run >= max_frames:
+            return False
+        if self.handled >= share_hold and (self.hold_run > 0 or not camera_moves()):
+            self.hand_gap = 0
+            return True
+        if self.hold_run == 0:
+            return False
+        if self.held_parts & self.present & self.touched or near() > 0.02:
+            self.hand_gap = 0
+            return True
+        self.hand_gap += 1
+        return self.hand_gap <= hand_gap or held_conf >= update_conf
 
     def level_known(self, pid: str, frames: int, grasp_frames: int) -> bool:
         """Whether ``pid``'s reference level is settled: its first ``frames`` values were

@@ -81,6 +81,13 @@ class SequenceSettings:
     # drags the contour along when it moves; a wheel or a seat does not
     handled_share_hold: float = 0.25
     hold_max_frames: int = 90
+    # a part moves only in a hand: a hold lasts this many frames past the last one with a
+    # hand on a held part or near the object (PassState.hold_lasts) ...
+    hold_hand_gap: int = 5
+    # ... and none starts while the background moves more than this many pixels (at half
+    # the working size) a frame, in the median of the last three (camera_motion.py): the
+    # camera is turning, the pose must follow it; a hand-held camera's shake is a pixel
+    camera_moving_px: float = 2.0
     object_band_px: int = 25  # background neighbourhood around the object for colour models
     stats_downscale: int = 2
     confident: float = 0.8  # above this, the next frame gets the short Newton schedule

@@ -436,7 +436,12 @@ class BackwardPass:
             bound = free_from(pid, st.events, ex.blockers, hidden)
             if fell is not None and bound is not None:
                 fell = min(fell, bound)
-            if fell is not None and fell > at + s.late_fall_frames:
+            # ... but not where it was judged there, clearly and often, after that "fall"
+            # (car seed 4: a rear axle under its wheels, a few pixels until the wheels had
+            # gone, whose noise fell beside the hand taking a tyre off, 840 frames before
+            # it was seen in its seat and then leaving)
+            if fell is not None and fell > at + s.late_fall_frames and \
+                    st.judged_present(pid, at, fell) < s.late_present_frames:
                 st.late[pid] = fell
         inferred = infer_hidden_removals(
             pid, st.present, ex.blockers, st.overlap,

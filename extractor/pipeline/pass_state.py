@@ -137,6 +137,13 @@ class PassState:
         self.hand_gap += 1
         return self.hand_gap <= hand_gap or held_conf >= update_conf
 
+    def judged_present(self, pid: str, after: int, before: int) -> int:
+        """How many of ``pid``'s judged frames (its last few dozen, ``history``) strictly
+        between video frames ``after`` and ``before`` found it there (P(O_k) at or above
+        its removal level)."""
+        return sum(1 for f, p_o, level in self.history.get(pid, [])
+                   if after < f < before and p_o >= level)
+
     def level_known(self, pid: str, frames: int, grasp_frames: int) -> bool:
         """Whether ``pid``'s reference level is settled: its first ``frames`` values were
         collected while it surely was there, or a hand has been on it (a part leaves only in

@@ -106,6 +106,9 @@ class SequenceSettings:
     # ... and a detected part whose evidence fell more than this many frames before it was
     # seen leaving is placed at the fall (it could not be judged in between)
     late_fall_frames: int = 60
+    # ... unless it was judged there (P(O_k) at or above its removal level) in at least this
+    # many frames between the fall and the removal seen (PassState.judged_present)
+    late_present_frames: int = 10
     # removal relative to each part's own level: P(O_k) of its first informative frames
     # (while it is surely present) is its reference; it is removed below
     # min(t_removed, removal_share * reference), and a reference under min_reference means

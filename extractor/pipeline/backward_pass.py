@@ -317,8 +317,11 @@ class BackwardPass:
             st.add_reference(pid, p_o, s.reference_frames, s.min_reference)
         hist = st.history.setdefault(pid, [])
         hist.append((f.i, p_o, level))
-        if len(hist) > 64:
-            del hist[:32]
+        # bounded, but longer than a hand stays near a part that has left: while hands
+        # work next to it (the wheels beside a seat), its "gone" waits for them to clear
+        # for hundreds of frames, and the onset (removal_onset) walks back over all of them
+        if len(hist) > s.history_frames:
+            del hist[:len(hist) - s.history_frames // 2]
         if verdict is Verdict.BELOW and f.lost and not (
                 p_o < -level and p[0] >= 0.5 * f.total_px):
             # a pose that does not explain the frame (f.lost) cannot say a part is missing:

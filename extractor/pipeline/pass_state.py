@@ -229,7 +229,8 @@ class PassState:
         for f in range(min(poses) - 1, -1, -1):
             poses[f], confs[f] = poses[f + 1].copy(), 0.0
         rest, order = self._leftover_steps(step_groups, ids)
-        events, alone = place_by_fall(retime_late(self.events, self.late), self.fall_of)
+        events, alone = place_by_fall(retime_late(in_reading_order(self.events), self.late),
+                                      self.fall_of)
         seq = assemble_steps(events, rest, n_frames, alone, order if order else None)
         never_judged = set(ids) - self.seen_big
         return RecoveredSequence(seq, poses, confs, _removal_frames(events),
@@ -256,6 +257,16 @@ def looks_lost(conf: float, good: float, lost_confidence: float, lost_share: flo
     """A pose whose confidence is under ``lost_confidence`` or under ``lost_share`` of the
     running confidence of well-tracked frames (``good``): it no longer explains the frame."""
     return conf < max(lost_confidence, lost_share * good)
+
+
+def in_reading_order(events: Sequence[Event]) -> list[Event]:
+    """The removal events by their frames, decreasing (the order the pass read them), not
+    in the order they were found: a part seen gone while hands still worked next to it is
+    found only once they are clear, often after parts that left later (a seat lifted off
+    before the wheels beside it were taken off), and its frame is its onset, long before.
+    The order is safe: a part is judged only while nothing blocks it, so its onset is never
+    before what blocked it had gone. Ties keep the order found."""
+    return sorted(events, key=lambda ev: -ev[1])
 
 
 def _removal_frames(events: Sequence[Event]) -> dict[str, int]:

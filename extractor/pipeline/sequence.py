@@ -115,6 +115,8 @@ class SequenceSettings:
     # a part is judged gone only in frames with no hand within this many pixels (or the
     # part's own size, if larger) of its box; negative: hands near do not matter
     hand_clear_px: int = 24
+    # the judged frames kept per part for the onset of its removal (removal_onset)
+    history_frames: int = 2000
     # a hand within this many pixels (a tool's length; or the part's size, if larger) of a
     # part's box is a visit to it: the fall of a part's evidence counts only next to one
     touch_px: int = 64

@@ -1,0 +1,42 @@
+"""A part seen gone while hands work next to it: its removal is found only once they are
+clear, hundreds of frames later, and placed at its onset, in the order the frames were read."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from extractor.pipeline.pass_state import PassState
+from extractor.pipeline.recovered import removal_onset
+from extractor.vision.removal import RemovalDetector, RemovalSettings
+from tests.pipeline.test_lost_pose import _frame, _pass
+
+
+def test_the_onset_reaches_back_over_a_long_wait_for_the_hands_to_clear() -> None:
+    bp = _pass()
+    gone: list[tuple[str, int]] = []
+    for i in range(900, 560, -1):  # read backwards: the axle looks gone from frame 900 on
+        f = _frame(i, conf=0.8, good=0.85)
+        if i > 580:  # for 320 frames a hand works beside it (on another part)
+            f.small_hands[10, 34] = True
+        bp.judge_parts(f)
+        if i > 580:
+            assert "axle" not in f.observations and "axle" in f.below_uncounted
+        gone += bp.st.detector.update(i, f.observations)
+    assert gone and gone[0][0] == "axle" and gone[0][1] <= 580  # found once the hands clear
+    # ... and its removal began when it first looked gone, not a few dozen frames earlier
+    onset = removal_onset(bp.st.history["axle"], gone[0][1], 0.9)
+    assert onset == 900
+
+
+def test_the_events_are_placed_in_the_order_their_frames_were_read() -> None:
+    ids = ["seat", "tyre", "hub"]
+    st = PassState.start(ids, np.eye(4), np.zeros((4, 4), bool),
+                         RemovalDetector(RemovalSettings()), 1300, 60)
+    # found: the tyre at 1100, the hub at 1000, then the seat, whose onset is 1215
+    st.events = [("tyre", 1100, []), ("hub", 1000, []), ("seat", 1215, [])]
+    st.present = set()
+    st.seen_big = set(ids)
+    seq = st.recovered(1301, [("seat",), ("hub", "tyre")], ids, 0.0)
+    # forwards: the hub, the tyre, then the seat (it was put on last)
+    assert [s.parts for s in seq.steps] == [("hub",), ("tyre",), ("seat",)]
+    assert seq.steps[-1].frames == (1101, 1216)

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from extractor.output.labels import mask_stats
-from extractor.pipeline.fall_time import fall_frame, free_from, mate_fall
+from extractor.pipeline.fall_time import fall_frame, free_from, judged_there_at, mate_fall
 from extractor.pipeline.hands import HandsAhead
 from extractor.pipeline.part_colours import colour_bins, may_learn
 from extractor.pipeline.pass_state import FrameState, PartStats, PassState, looks_lost
@@ -412,7 +412,8 @@ class BackwardPass:
             bound = free_from(pid, st.events, ex.blockers, hidden)
             if fell is not None and bound is not None:
                 fell = min(fell, bound)
-            if fell is not None and fell > at + s.late_fall_frames:
+            if fell is not None and fell > at + s.late_fall_frames and \
+                    not judged_there_at(st.history.get(pid, []), fell):
                 st.late[pid] = fell
         inferred = infer_hidden_removals(
             pid, st.present, ex.blockers, st.overlap,

@@ -67,6 +67,18 @@ def fall_frame(series: Sequence[tuple[int, float]], early_n: int = 15, window: i
     return None
 
 
+def judged_there_at(history: Sequence[tuple[int, float, float]], fall: int,
+                    window: int = 9) -> bool:
+    """Whether Eq. 1 judged the part there (P(O_k) at least its removal level) in one of
+    the ``window`` frames read just before ``fall``. Then its evidence fell as it stopped
+    being judgeable (a grille turning edge-on as the camera goes round: its last pixels
+    mix with its surroundings' colours), not as it left: a part that leaves while it can
+    be judged is seen leaving by Eq. 1. ``history``: (frame, P(O_k), level) of the frames
+    it was judged."""
+    return any(fall < frame <= fall + window and p_o >= level
+               for frame, p_o, level in history)
+
+
 def mate_fall(series: Sequence[tuple[int, float]], mate_falls: Sequence[int],
               early_n: int = 15, min_level: float = 0.3, present_share: float = 0.75,
               hold_frames: int = 60) -> int | None:

@@ -6,6 +6,7 @@ import numpy as np
 
 from extractor.pipeline.fall_time import (
     fall_frame,
+    judged_there_at,
     free_from,
     mate_fall,
     place_by_fall,
@@ -164,3 +165,14 @@ def test_a_pair_timed_by_one_fall_is_placed_together_and_stays_one_step() -> Non
     assert [set(s.parts) for s in steps] == [
         {"shell", "screw"}, {"head_l", "head_r"}, {"grille"}, {"tail_l", "tail_r"},
         {"spoiler", "s1"}]
+
+
+def test_a_fall_as_the_part_stops_being_judgeable_is_not_a_late_removal() -> None:
+    # a grille judged there (0.8 over its level 0.45) down to frame 2004, then too small to
+    # judge as the camera goes round; its evidence falls from 2003 on
+    hist = [(f, 0.8, 0.45) for f in range(2100, 2003, -1)]
+    assert judged_there_at(hist, 2003)
+    # ... but a steering column never judged near its fall did leave there
+    assert not judged_there_at(hist, 1500)
+    # ... and one judged just before, but already below its level, was leaving
+    assert not judged_there_at([(f, 0.2, 0.45) for f in range(2100, 2003, -1)], 2003)

@@ -22,7 +22,7 @@ from extractor.pipeline.fall_time import fall_frame, free_from, judged_there_at,
 from extractor.pipeline.hands import HandsAhead
 from extractor.pipeline.part_colours import colour_bins, may_learn
 from extractor.pipeline.pass_state import FrameState, PartStats, PassState, looks_lost
-from extractor.pipeline.recovered import removal_onset
+from extractor.pipeline.recovered import below_since, removal_onset
 from extractor.pipeline.regions import bboxes_px, hand_near_box, hands_near
 from extractor.vision.inference import infer_hidden_removals
 from extractor.vision.removal import PartObservation, Verdict
@@ -402,6 +402,9 @@ class BackwardPass:
         """``pid`` left at (about) frame ``at``: its removal event, the parts inferred with
         it, and what changes for the parts that are left."""
         s, st, ex = self.s, self.st, self.ex
+        # its place among the removals: since when it has looked gone (its detection can
+        # come hundreds of frames later, once the hands beside it are clear)
+        st.gone_since[pid] = below_since(st.history.get(pid, []), at)
         if st.reference[pid]:
             at = removal_onset(st.history.get(pid, []), at, float(np.median(st.reference[pid])))
         hidden = st.undetectable | st.colourless

@@ -83,6 +83,8 @@ class PassState:
     # -- findings
     events: list[Event] = field(default_factory=list)
     fall_of: dict[str, int] = field(default_factory=dict)  # inferred part -> its fall
+    # detected part -> the first frame of the run below its level that led to its removal
+    gone_since: dict[str, int] = field(default_factory=dict)
     late: dict[str, int] = field(default_factory=dict)  # detected part -> a much earlier fall
     # part still present -> the fall its evidence showed before restart_levels cleared it
     fell_before: dict[str, int] = field(default_factory=dict)
@@ -229,7 +231,8 @@ class PassState:
         for f in range(min(poses) - 1, -1, -1):
             poses[f], confs[f] = poses[f + 1].copy(), 0.0
         rest, order = self._leftover_steps(step_groups, ids)
-        events, alone = place_by_fall(retime_late(in_reading_order(self.events), self.late),
+        events, alone = place_by_fall(retime_late(in_reading_order(self.events, self.gone_since),
+                                                  self.late),
                                       self.fall_of)
         seq = assemble_steps(events, rest, n_frames, alone, order if order else None)
         never_judged = set(ids) - self.seen_big
@@ -259,14 +262,17 @@ def looks_lost(conf: float, good: float, lost_confidence: float, lost_share: flo
     return conf < max(lost_confidence, lost_share * good)
 
 
-def in_reading_order(events: Sequence[Event]) -> list[Event]:
-    """The removal events by their frames, decreasing (the order the pass read them), not
-    in the order they were found: a part seen gone while hands still worked next to it is
-    found only once they are clear, often after parts that left later (a seat lifted off
-    before the wheels beside it were taken off), and its frame is its onset, long before.
-    The order is safe: a part is judged only while nothing blocks it, so its onset is never
-    before what blocked it had gone. Ties keep the order found."""
-    return sorted(events, key=lambda ev: -ev[1])
+def in_reading_order(events: Sequence[Event], gone_since: dict[str, int]) -> list[Event]:
+    """The removal events in the order the pass read their parts' going, not the order
+    they were found: a part seen gone while hands still worked next to it is found only
+    once they are clear, often after parts that left later (a seat lifted off before the
+    wheels beside it were taken off). Each is placed by the first frame of the run of
+    frames it looked gone in (``gone_since``; else its own frame), frames decreasing; not
+    by its onset, which also walks back over frames it was still judged there in (a thin
+    column whose P(O_k) drifts just over its level for a hundred frames). The order is
+    safe: a part is judged only while nothing blocks it, so that run never starts before
+    what blocked it had gone. Ties keep the order found."""
+    return sorted(events, key=lambda ev: -gone_since.get(ev[0], ev[1]))
 
 
 def _removal_frames(events: Sequence[Event]) -> dict[str, int]:

@@ -69,6 +69,22 @@ def removal_onset(history: list[tuple[int, float, float]], at: int, reference: f
     return onset
 
 
+def below_since(history: list[tuple[int, float, float]], at: int) -> int:
+    """The first frame (in reading order) of the uninterrupted run of judged frames below
+    the removal level that ends at ``at`` (the first frame of the removal's count), the
+    frames that could not be counted (a hand near, a lost pose) included: since then the
+    part has looked gone. Unlike removal_onset it does not walk back over frames judged
+    there (P(O_k) at or over its level, halfway down or not)."""
+    since = at
+    for frame, p_o, level in reversed(history):  # newest (= smallest frame) first
+        if frame <= at:
+            continue
+        if p_o >= level:
+            break
+        since = frame
+    return since
+
+
 def assemble_steps(events: list[tuple[str, int, list[list[str]]]], rest: list[list[str]],
                    n_frames: int, alone: set[str] | frozenset[str] = frozenset(),
                    order: dict[str, int] | None = None) -> list[RecoveredStep]:

@@ -6,8 +6,8 @@ import numpy as np
 
 from extractor.pipeline.fall_time import (
     fall_frame,
-    judged_there_at,
     free_from,
+    judged_there_at,
     mate_fall,
     place_by_fall,
     retime_late,

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from extractor.pipeline.pass_state import PassState
-from extractor.pipeline.recovered import removal_onset
+from extractor.pipeline.recovered import below_since, removal_onset
 from extractor.vision.removal import RemovalDetector, RemovalSettings
 from tests.pipeline.test_lost_pose import _frame, _pass
 
@@ -26,6 +26,18 @@ def test_the_onset_reaches_back_over_a_long_wait_for_the_hands_to_clear() -> Non
     # ... and its removal began when it first looked gone, not a few dozen frames earlier
     onset = removal_onset(bp.st.history["axle"], gone[0][1], 0.9)
     assert onset == 900
+    assert below_since(bp.st.history["axle"], gone[0][1]) == 900  # its place among the rest
+
+
+def test_its_place_is_not_walked_back_over_frames_it_was_judged_there() -> None:
+    # a thin column whose P(O_k) drifts just over its level (0.19; halfway to its reference
+    # 0.38 is 0.285) for 60 frames before it is counted gone at 752: its onset walks back
+    # over them (removal_onset's slow lift), its place in the order does not
+    hist = [(f, 0.35, 0.19) for f in range(900, 820, -1)]
+    hist += [(f, 0.22, 0.19) for f in range(820, 756, -1)]
+    hist += [(f, 0.12, 0.19) for f in range(756, 740, -1)]
+    assert removal_onset(hist, 752, 0.38) == 820
+    assert below_since(hist, 752) == 756
 
 
 def test_the_events_are_placed_in_the_order_their_frames_were_read() -> None:
@@ -34,6 +46,7 @@ def test_the_events_are_placed_in_the_order_their_frames_were_read() -> None:
                          RemovalDetector(RemovalSettings()), 1300, 60)
     # found: the tyre at 1100, the hub at 1000, then the seat, whose onset is 1215
     st.events = [("tyre", 1100, []), ("hub", 1000, []), ("seat", 1215, [])]
+    st.gone_since = {"seat": 1212}
     st.present = set()
     st.seen_big = set(ids)
     seq = st.recovered(1301, [("seat",), ("hub", "tyre")], ids, 0.0)

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from extractor.output.labels import mask_stats
-from extractor.pipeline.fall_time import fall_frame, free_from, judged_there_at, mate_fall
+from extractor.pipeline.fall_time import free_from, judged_there_at, mate_fall
 from extractor.pipeline.hands import HandsAhead
 from extractor.pipeline.part_colours import colour_bins, may_learn
 from extractor.pipeline.pass_state import FrameState, PartStats, PassState, looks_lost
@@ -72,7 +72,7 @@ class BackwardPass:
             return
         hidden = st.undetectable | st.colourless
         for pid in sorted(st.present):
-            fell = fall_frame(st.evidence.get(pid, []), touches=st.touches.get(pid, []))
+            fell = st.fall_of_part(pid)
             if fell is None:
                 fell = st.fell_before.get(pid)  # seen before a large part's removal
             if fell is None:
@@ -223,6 +223,7 @@ class BackwardPass:
         it can, Eq. 1's observation of it."""
         for pid in sorted(self.st.present):
             p = f.stats.get(self.ex.index[pid])
+            self.st.note_sight(pid, 0 if p is None else p[0], self.s.sight_gap_frames)
             if p is None:
                 f.why[pid] = "unseen"
                 self.st.undetectable.add(pid)
@@ -411,7 +412,7 @@ class BackwardPass:
         if s.fall_timing:
             # seen leaving long after its own evidence fell (too small to judge until the
             # camera turned): it left at the fall, once it could
-            fell = fall_frame(st.evidence.get(pid, []), touches=st.touches.get(pid, []))
+            fell = st.fall_of_part(pid)
             bound = free_from(pid, st.events, ex.blockers, hidden)
             if fell is not None and bound is not None:
                 fell = min(fell, bound)
@@ -435,7 +436,7 @@ class BackwardPass:
         st.events.append((pid, at, inferred))
         if s.fall_timing:
             for q in gone:
-                fell = fall_frame(st.evidence.get(q, []), touches=st.touches.get(q, []))
+                fell = st.fall_of_part(q)
                 if fell is not None:
                     st.fall_of[q] = fell
             # one without a fall goes with its step-mates inferred with it that have one (a

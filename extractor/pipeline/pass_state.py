@@ -86,6 +86,10 @@ class PassState:
     # detected part -> the first frame of the run below its level that led to its removal
     gone_since: dict[str, int] = field(default_factory=dict)
     late: dict[str, int] = field(default_factory=dict)  # detected part -> a much earlier fall
+    # frames in a row each part has been out of sight (no footprint, or under 4 px)
+    out_of_sight: dict[str, int] = field(default_factory=dict)
+    # part -> the fall its evidence showed in an earlier stretch of sight (note_sight)
+    fell_in_view: dict[str, int] = field(default_factory=dict)
     # part still present -> the fall its evidence showed before restart_levels cleared it
     fell_before: dict[str, int] = field(default_factory=dict)
 
@@ -205,6 +209,31 @@ class PassState:
         self.overlap_t = dict(self.overlap)
         self.suspects.discard(pid)
 
+    def note_sight(self, pid: str, n_px: int, gap_frames: int) -> None:
+        """``pid``'s footprint in this frame (``n_px``, hands included). Back in sight after
+        at least ``gap_frames`` out of it (the camera went round the object), a part is seen
+        from elsewhere, in another light (a headlight reads P(O_k) about 0 where it read
+        0.9): its fall clock (evidence) starts again, its early level taken from the values
+        seen now; a fall the earlier stretch showed is kept (fall_of_part), and a fall is
+        never found across the gap (the last values before it, of a part turning away, and
+        the first after it, in the new light, are not a part leaving)."""
+        if n_px < 4:
+            self.out_of_sight[pid] = self.out_of_sight.get(pid, 0) + 1
+            return
+        if self.out_of_sight.get(pid, 0) >= gap_frames and self.evidence.get(pid):
+            fell = self.fall_of_part(pid)
+            if fell is not None:
+                self.fell_in_view[pid] = fell
+            self.evidence[pid] = []
+        self.out_of_sight[pid] = 0
+
+    def fall_of_part(self, pid: str) -> int | None:
+        """The first fall (fall_time.fall_frame) of ``pid``'s evidence since its clock last
+        restarted: one an earlier stretch of sight showed, else the current stretch's."""
+        if pid in self.fell_in_view:
+            return self.fell_in_view[pid]
+        return fall_frame(self.evidence.get(pid, []), touches=self.touches.get(pid, []))
+
     def restart_levels(self, learned: np.ndarray, index: dict[str, int]) -> None:
         """Every present part's colour model and reference level start again (after a large
         part has gone: the light on what is left changed, and what it hid was judged on the
@@ -212,9 +241,10 @@ class PassState:
         for q in self.present:
             # the fall clock starts again too; a fall it had seen is kept for a part that
             # is never seen leaving afterwards (BackwardPass.finish)
-            fell = fall_frame(self.evidence.get(q, []), touches=self.touches.get(q, []))
+            fell = self.fall_of_part(q)
             if fell is not None:
                 self.fell_before[q] = fell
+            self.fell_in_view.pop(q, None)
             learned[index[q]] = False
             self.reference[q] = []
             self.early[q] = []

@@ -99,6 +99,9 @@ class SequenceSettings:
     # ... and a detected part whose evidence fell more than this many frames before it was
     # seen leaving is placed at the fall (it could not be judged in between)
     late_fall_frames: int = 60
+    # back in sight after this many frames out of it, a part's fall clock starts again
+    # (PassState.note_sight: seen from elsewhere, in another light)
+    sight_gap_frames: int = 30
     # removal relative to each part's own level: P(O_k) of its first informative frames
     # (while it is surely present) is its reference; it is removed below
     # min(t_removed, removal_share * reference), and a reference under min_reference means

@@ -19,11 +19,11 @@ import numpy as np
 
 from extractor.output.labels import mask_stats
 from extractor.pipeline.camera_motion import background_shift_px, grey_small
-from extractor.pipeline.fall_time import fall_frame, free_from, mate_fall
+from extractor.pipeline.fall_time import free_from, judged_there_at, mate_fall
 from extractor.pipeline.hands import HandsAhead
 from extractor.pipeline.part_colours import colour_bins, may_learn
 from extractor.pipeline.pass_state import FrameState, PartStats, PassState, looks_lost
-from extractor.pipeline.recovered import removal_onset
+from extractor.pipeline.recovered import below_since, removal_onset
 from extractor.pipeline.regions import bboxes_px, hand_near_box, hands_near
 from extractor.vision.inference import infer_hidden_removals
 from extractor.vision.removal import PartObservation, Verdict
@@ -76,7 +76,7 @@ class BackwardPass:
             return
         hidden = st.undetectable | st.colourless
         for pid in sorted(st.present):
-            fell = fall_frame(st.evidence.get(pid, []), touches=st.touches.get(pid, []))
+            fell = st.fall_of_part(pid)
             if fell is None:
                 fell = st.fell_before.get(pid)  # seen before a large part's removal
             if fell is None:
@@ -250,6 +250,7 @@ class BackwardPass:
         it can, Eq. 1's observation of it."""
         for pid in sorted(self.st.present):
             p = f.stats.get(self.ex.index[pid])
+            self.st.note_sight(pid, 0 if p is None else p[0], self.s.sight_gap_frames)
             if p is None:
                 f.why[pid] = "unseen"
                 self.st.undetectable.add(pid)
@@ -344,8 +345,11 @@ class BackwardPass:
             st.add_reference(pid, p_o, s.reference_frames, s.min_reference)
         hist = st.history.setdefault(pid, [])
         hist.append((f.i, p_o, level))
-        if len(hist) > 64:
-            del hist[:32]
+        # bounded, but longer than a hand stays near a part that has left: while hands
+        # work next to it (the wheels beside a seat), its "gone" waits for them to clear
+        # for hundreds of frames, and the onset (removal_onset) walks back over all of them
+        if len(hist) > s.history_frames:
+            del hist[:len(hist) - s.history_frames // 2]
         if verdict is Verdict.BELOW and f.lost and not (
                 p_o < -level and p[0] >= 0.5 * f.total_px):
             # a pose that does not explain the frame (f.lost) cannot say a part is missing:
@@ -426,22 +430,27 @@ class BackwardPass:
         """``pid`` left at (about) frame ``at``: its removal event, the parts inferred with
         it, and what changes for the parts that are left."""
         s, st, ex = self.s, self.st, self.ex
+        # its place among the removals: since when it has looked gone (its detection can
+        # come hundreds of frames later, once the hands beside it are clear)
+        st.gone_since[pid] = below_since(st.history.get(pid, []), at)
         if st.reference[pid]:
             at = removal_onset(st.history.get(pid, []), at, float(np.median(st.reference[pid])))
         hidden = st.undetectable | st.colourless
         if s.fall_timing:
             # seen leaving long after its own evidence fell (too small to judge until the
             # camera turned): it left at the fall, once it could
-            fell = fall_frame(st.evidence.get(pid, []), touches=st.touches.get(pid, []))
+            fell = st.fall_of_part(pid)
             bound = free_from(pid, st.events, ex.blockers, hidden)
             if fell is not None and bound is not None:
                 fell = min(fell, bound)
             # ... but not where it was judged there, clearly and often, after that "fall"
             # (car seed 4: a rear axle under its wheels, a few pixels until the wheels had
             # gone, whose noise fell beside the hand taking a tyre off, 840 frames before
-            # it was seen in its seat and then leaving)
+            # it was seen in its seat and then leaving), nor where it was judged there just
+            # before it (car seed 5: a grille turned edge-on by the camera)
             if fell is not None and fell > at + s.late_fall_frames and \
-                    st.judged_present(pid, at, fell) < s.late_present_frames:
+                    st.judged_present(pid, at, fell) < s.late_present_frames and \
+                    not judged_there_at(st.history.get(pid, []), fell):
                 st.late[pid] = fell
         inferred = infer_hidden_removals(
             pid, st.present, ex.blockers, st.overlap,
@@ -460,7 +469,7 @@ class BackwardPass:
         st.events.append((pid, at, inferred))
         if s.fall_timing:
             for q in gone:
-                fell = fall_frame(st.evidence.get(q, []), touches=st.touches.get(q, []))
+                fell = st.fall_of_part(q)
                 if fell is not None:
                     st.fall_of[q] = fell
             # one without a fall goes with its step-mates inferred with it that have one (a

@@ -84,7 +84,13 @@ class PassState:
     # -- findings
     events: list[Event] = field(default_factory=list)
     fall_of: dict[str, int] = field(default_factory=dict)  # inferred part -> its fall
+    # detected part -> the first frame of the run below its level that led to its removal
+    gone_since: dict[str, int] = field(default_factory=dict)
     late: dict[str, int] = field(default_factory=dict)  # detected part -> a much earlier fall
+    # frames in a row each part has been out of sight (no footprint, or under 4 px)
+    out_of_sight: dict[str, int] = field(default_factory=dict)
+    # part -> the fall its evidence showed in an earlier stretch of sight (note_sight)
+    fell_in_view: dict[str, int] = field(default_factory=dict)
     # part still present -> the fall its evidence showed before restart_levels cleared it
     fell_before: dict[str, int] = field(default_factory=dict)
 
@@ -138,7 +144,7 @@ class PassState:
         return self.hand_gap <= hand_gap or held_conf >= update_conf
 
     def judged_present(self, pid: str, after: int, before: int) -> int:
-        """How many of ``pid``'s judged frames (its last few dozen, ``history``) strictly
+        """How many of ``pid``'s judged frames (its last ``history_frames``) strictly
         between video frames ``after`` and ``before`` found it there (P(O_k) at or above
         its removal level)."""
         return sum(1 for f, p_o, level in self.history.get(pid, [])
@@ -241,6 +247,31 @@ class PassState:
         self.overlap_t = dict(self.overlap)
         self.suspects.discard(pid)
 
+    def note_sight(self, pid: str, n_px: int, gap_frames: int) -> None:
+        """``pid``'s footprint in this frame (``n_px``, hands included). Back in sight after
+        at least ``gap_frames`` out of it (the camera went round the object), a part is seen
+        from elsewhere, in another light (a headlight reads P(O_k) about 0 where it read
+        0.9): its fall clock (evidence) starts again, its early level taken from the values
+        seen now; a fall the earlier stretch showed is kept (fall_of_part), and a fall is
+        never found across the gap (the last values before it, of a part turning away, and
+        the first after it, in the new light, are not a part leaving)."""
+        if n_px < 4:
+            self.out_of_sight[pid] = self.out_of_sight.get(pid, 0) + 1
+            return
+        if self.out_of_sight.get(pid, 0) >= gap_frames and self.evidence.get(pid):
+            fell = self.fall_of_part(pid)
+            if fell is not None:
+                self.fell_in_view[pid] = fell
+            self.evidence[pid] = []
+        self.out_of_sight[pid] = 0
+
+    def fall_of_part(self, pid: str) -> int | None:
+        """The first fall (fall_time.fall_frame) of ``pid``'s evidence since its clock last
+        restarted: one an earlier stretch of sight showed, else the current stretch's."""
+        if pid in self.fell_in_view:
+            return self.fell_in_view[pid]
+        return fall_frame(self.evidence.get(pid, []), touches=self.touches.get(pid, []))
+
     def restart_levels(self, learned: np.ndarray, index: dict[str, int]) -> None:
         """Every present part's colour model and reference level start again (after a large
         part has gone: the light on what is left changed, and what it hid was judged on the
@@ -248,9 +279,10 @@ class PassState:
         for q in self.present:
             # the fall clock starts again too; a fall it had seen is kept for a part that
             # is never seen leaving afterwards (BackwardPass.finish)
-            fell = fall_frame(self.evidence.get(q, []), touches=self.touches.get(q, []))
+            fell = self.fall_of_part(q)
             if fell is not None:
                 self.fell_before[q] = fell
+            self.fell_in_view.pop(q, None)
             learned[index[q]] = False
             self.reference[q] = []
             self.early[q] = []
@@ -267,7 +299,9 @@ class PassState:
         for f in range(min(poses) - 1, -1, -1):
             poses[f], confs[f] = poses[f + 1].copy(), 0.0
         rest, order = self._leftover_steps(step_groups, ids)
-        events, alone = place_by_fall(retime_late(self.events, self.late), self.fall_of)
+        events, alone = place_by_fall(retime_late(in_reading_order(self.events, self.gone_since),
+                                                  self.late),
+                                      self.fall_of)
         seq = assemble_steps(events, rest, n_frames, alone, order if order else None)
         never_judged = set(ids) - self.seen_big
         return RecoveredSequence(seq, poses, confs, _removal_frames(events),
@@ -294,6 +328,19 @@ def looks_lost(conf: float, good: float, lost_confidence: float, lost_share: flo
     """A pose whose confidence is under ``lost_confidence`` or under ``lost_share`` of the
     running confidence of well-tracked frames (``good``): it no longer explains the frame."""
     return conf < max(lost_confidence, lost_share * good)
+
+
+def in_reading_order(events: Sequence[Event], gone_since: dict[str, int]) -> list[Event]:
+    """The removal events in the order the pass read their parts' going, not the order
+    they were found: a part seen gone while hands still worked next to it is found only
+    once they are clear, often after parts that left later (a seat lifted off before the
+    wheels beside it were taken off). Each is placed by the first frame of the run of
+    frames it looked gone in (``gone_since``; else its own frame), frames decreasing; not
+    by its onset, which also walks back over frames it was still judged there in (a thin
+    column whose P(O_k) drifts just over its level for a hundred frames). The order is
+    safe: a part is judged only while nothing blocks it, so that run never starts before
+    what blocked it had gone. Ties keep the order found."""
+    return sorted(events, key=lambda ev: -gone_since.get(ev[0], ev[1]))
 
 
 def _removal_frames(events: Sequence[Event]) -> dict[str, int]:

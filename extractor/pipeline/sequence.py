@@ -109,6 +109,9 @@ class SequenceSettings:
     # ... unless it was judged there (P(O_k) at or above its removal level) in at least this
     # many frames between the fall and the removal seen (PassState.judged_present)
     late_present_frames: int = 10
+    # back in sight after this many frames out of it, a part's fall clock starts again
+    # (PassState.note_sight: seen from elsewhere, in another light)
+    sight_gap_frames: int = 30
     # removal relative to each part's own level: P(O_k) of its first informative frames
     # (while it is surely present) is its reference; it is removed below
     # min(t_removed, removal_share * reference), and a reference under min_reference means
@@ -125,6 +128,8 @@ class SequenceSettings:
     # a part is judged gone only in frames with no hand within this many pixels (or the
     # part's own size, if larger) of its box; negative: hands near do not matter
     hand_clear_px: int = 24
+    # the judged frames kept per part for the onset of its removal (removal_onset)
+    history_frames: int = 2000
     # a hand within this many pixels (a tool's length; or the part's size, if larger) of a
     # part's box is a visit to it: the fall of a part's evidence counts only next to one
     touch_px: int = 64

@@ -118,7 +118,7 @@ class BackwardPass:
         f.prev = st.pose
         results = ex.tracker.track_step(f.img, hyps, st.pose, exclusion=f.hands)
         best = max(range(len(results)), key=lambda j: results[j].confidence)
-        st.count_beaten(f.i, f.cands, [r.confidence for r in results], s.hypothesis_evidence)
+        f.hyp_confs = [r.confidence for r in results]  # counted once the hands are known
         # ... and the outline can also say a part is there: without it the model fits
         # clearly worse (a thin grille looks gone where a missing bumper drags the
         # whole model's pose a few pixels off); its colours are not trusted then
@@ -337,12 +337,13 @@ class BackwardPass:
             f.why[pid] += " outline"
             f.below_uncounted.add(pid)
             return None
-        if verdict is Verdict.BELOW and s.hand_clear_px >= 0 and hand_near_box(
-                f.small_hands, box, s.hand_clear_px // s.stats_downscale):
+        if verdict is Verdict.BELOW and s.hand_clear_px >= 0 and not st.carried(pid) and \
+                hand_near_box(f.small_hands, box, s.hand_clear_px // s.stats_downscale):
             # a part leaves in a hand, and what the hand carries past other parts hides
             # them (a bumper carried across the grille): "gone" counts only once the hands
             # are clear of the part; the onset is still found in the history, and the part
-            # stays a suspect for the hypotheses
+            # stays a suspect for the hypotheses. Not for the part whose move holds the
+            # pose (a shell lifted off): at the held pose its seat shows what it covered
             f.why[pid] += " near"
             f.below_uncounted.add(pid)
             return None
@@ -390,6 +391,11 @@ class BackwardPass:
             ps = f.stats.get(ex.index[f.winner])
             counts = ps is None or ps[3] <= rs.max_hand_share
         st.count_wins(f.i, f.winner, counts, f.colour_present)
+        # ... and so with the model without a part beating the whole one: not while the part
+        # is mostly under a hand (the hand's outline is cut from the model's, not the part's)
+        covered = {p for p in f.cands if (ps := f.stats.get(ex.index[p])) is not None
+                   and ps[3] > rs.max_hand_share}
+        st.count_beaten(f.i, f.cands, f.hyp_confs, s.hypothesis_evidence, covered)
         gone_by_outline = st.gone_by_outline(s.hypothesis_wins, rs.frames_below)
         for pid, at in st.detector.update(f.i, f.observations) + gone_by_outline:
             if pid in st.present:

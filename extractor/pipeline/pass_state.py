@@ -106,6 +106,12 @@ class PassState:
         return {p for p in holding_back | (self.slivers & self.present)
                 if is_free(p, holding_back, blockers)}
 
+    def carried(self, pid: str) -> bool:
+        """Whether ``pid`` is one of the large parts whose move holds the pose now: what a
+        hand carries hides the parts it passes, but the carried part is not hidden by
+        itself, so a hand near it does not make its "gone" doubtful."""
+        return self.hold_run > 0 and pid in self.held_parts
+
     def level_known(self, pid: str, frames: int, grasp_frames: int) -> bool:
         """Whether ``pid``'s reference level is settled: its first ``frames`` values were
         collected while it surely was there, or a hand has been on it (a part leaves only in
@@ -151,11 +157,16 @@ class PassState:
                 trace(i, {"~cover": f"{pid}={cover:.2f}"})
 
     def count_beaten(self, i: int, cands: Sequence[str], confidences: Sequence[float],
-                     margin: float) -> None:
+                     margin: float, covered: set[str] | frozenset[str] = frozenset()) -> None:
         """A model without part p that explains the outline clearly better than the whole
         assembly (``confidences[0]``), frame after frame, says p has gone (a wheel hub whose
-        colours say little): the second kind of evidence, counted like Eq. 1's."""
+        colours say little): the second kind of evidence, counted like Eq. 1's. A frame
+        where p is mostly under a hand (``covered``) says nothing either way, as for Eq. 1:
+        the hand cuts the part's outline out of the frame (a motor under a hand mask that
+        took its orange for skin, beaten for 5 frames while the whole model fit poorly)."""
         for j, p in enumerate(cands, start=1):
+            if p in covered:
+                continue
             if confidences[j] >= confidences[0] + margin:
                 self.beaten.setdefault(p, [i, 0])[1] += 1
             else:
@@ -280,6 +291,7 @@ class FrameState:
     full: RigidModel  # the model of the parts present when the frame began
     free: set[str]  # the parts that could leave now (PassState.free_parts)
     cands: list[str] = field(default_factory=list)  # one tracking hypothesis each
+    hyp_confs: list[float] = field(default_factory=list)  # the full model's, then cands'
     prev: np.ndarray = field(default_factory=_no_pixels)  # the previous frame's pose
     conf: float = 0.0  # the tracker's confidence in the frame's pose
     winner: str | None = None  # the part whose hypothesis gave the pose

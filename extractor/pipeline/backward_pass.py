@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from extractor.output.labels import mask_stats
-from extractor.pipeline.fall_time import fall_frame, free_from, mate_fall
+from extractor.pipeline.fall_time import fall_frame, free_from, late_frame, mate_fall
 from extractor.pipeline.hands import HandsAhead
 from extractor.pipeline.part_colours import colour_bins, may_learn
 from extractor.pipeline.pass_state import FrameState, PartStats, PassState, looks_lost
@@ -405,18 +405,19 @@ class BackwardPass:
         """``pid`` left at (about) frame ``at``: its removal event, the parts inferred with
         it, and what changes for the parts that are left."""
         s, st, ex = self.s, self.st, self.ex
+        seen = at  # the first frame of the run that found it gone
         if st.reference[pid]:
             at = removal_onset(st.history.get(pid, []), at, float(np.median(st.reference[pid])))
         hidden = st.undetectable | st.colourless
         if s.fall_timing:
             # seen leaving long after its own evidence fell (too small to judge until the
-            # camera turned): it left at the fall, once it could
+            # camera turned, or judged below its level but not counted: the outline said
+            # it was there): it left at the fall, or its onset, once it could (late_frame)
             fell = fall_frame(st.evidence.get(pid, []), touches=st.touches.get(pid, []))
             bound = free_from(pid, st.events, ex.blockers, hidden)
-            if fell is not None and bound is not None:
-                fell = min(fell, bound)
-            if fell is not None and fell > at + s.late_fall_frames:
-                st.late[pid] = fell
+            late = late_frame(seen, at, fell, bound, s.late_fall_frames)
+            if late is not None:
+                st.late[pid] = late
         inferred = infer_hidden_removals(
             pid, st.present, ex.blockers, st.overlap,
             detectable=frozenset(st.seen_big - hidden),

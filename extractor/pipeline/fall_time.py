@@ -87,6 +87,21 @@ def mate_fall(series: Sequence[tuple[int, float]], mate_falls: Sequence[int],
     return None
 
 
+def late_frame(seen: int, onset: int, fell: int | None, bound: int | None,
+               late_frames: int) -> int | None:
+    """The frame a detected part really left, where that is more than ``late_frames``
+    before (in reading order: above) ``seen``, the first frame of the run that found it
+    gone; else None (it left when it was seen leaving). That frame is its evidence's fall
+    ``fell`` where it has one, else the ``onset`` its judged history shows (removal_onset:
+    the frames it was already below its level, not counted because its outline or a
+    hand near it said it might still be there), never before ``bound`` (free_from): a
+    detected removal sits among the others by when it left, not by when it was found."""
+    frame = fell if fell is not None else onset
+    if bound is not None:
+        frame = min(frame, bound)
+    return frame if frame > seen + late_frames else None
+
+
 def place_by_fall(events: list[Event], fall_of: dict[str, int]
                   ) -> tuple[list[Event], set[str]]:
     """Events with each timed inferred part moved out of its group into an event of its own

@@ -7,6 +7,7 @@ import numpy as np
 from extractor.pipeline.fall_time import (
     fall_frame,
     free_from,
+    late_frame,
     mate_fall,
     place_by_fall,
     retime_late,
@@ -164,3 +165,18 @@ def test_a_pair_timed_by_one_fall_is_placed_together_and_stays_one_step() -> Non
     assert [set(s.parts) for s in steps] == [
         {"shell", "screw"}, {"head_l", "head_r"}, {"grille"}, {"tail_l", "tail_r"},
         {"spoiler", "s1"}]
+
+
+def test_a_removal_found_long_after_it_left_is_timed_by_its_fall_else_its_onset() -> None:
+    # a steering column judged below its level from 1362 (the outline vetoed the count)
+    # and counted only at 825: its fall, its onset, or nothing if it was found in time
+    assert late_frame(825, 1324, 1362, None, 60) == 1362
+    assert late_frame(825, 1324, None, None, 60) == 1324
+    assert late_frame(825, 1324, 1362, 1200, 60) == 1200  # not before it could leave
+    assert late_frame(1300, 1324, 1340, None, 60) is None  # found within 60 frames
+    assert late_frame(825, 850, None, None, 60) is None
+    # placed by that frame among the others (retime_late), not where it was found
+    events = [("wheel", 1421, []), ("seats", 1211, []), ("hub", 941, []),
+              ("column", 1324, [])]
+    assert [p for p, _, _ in retime_late(events, {"column": 1362})] == \
+        ["wheel", "column", "seats", "hub"]

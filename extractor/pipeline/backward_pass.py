@@ -337,13 +337,15 @@ class BackwardPass:
             f.why[pid] += " outline"
             f.below_uncounted.add(pid)
             return None
-        if verdict is Verdict.BELOW and s.hand_clear_px >= 0 and not st.carried(pid) and \
-                hand_near_box(f.small_hands, box, s.hand_clear_px // s.stats_downscale):
+        if verdict is Verdict.BELOW and s.hand_clear_px >= 0 and st.doubts_near(pid, f.lost) \
+                and hand_near_box(f.small_hands, box, s.hand_clear_px // s.stats_downscale):
             # a part leaves in a hand, and what the hand carries past other parts hides
             # them (a bumper carried across the grille): "gone" counts only once the hands
             # are clear of the part; the onset is still found in the history, and the part
             # stays a suspect for the hypotheses. Not for the part whose move holds the
-            # pose (a shell lifted off): at the held pose its seat shows what it covered
+            # pose (a shell lifted off): at the held pose its seat shows what it covered,
+            # where that pose explains the frame (not lost: a track lost under the hold,
+            # the shell's footprint off the object, is no sight of its seat)
             f.why[pid] += " near"
             f.below_uncounted.add(pid)
             return None

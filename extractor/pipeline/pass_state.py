@@ -112,6 +112,12 @@ class PassState:
         itself, so a hand near it does not make its "gone" doubtful."""
         return self.hold_run > 0 and pid in self.held_parts
 
+    def doubts_near(self, pid: str, lost: bool) -> bool:
+        """Whether a hand near ``pid`` makes its "gone" doubtful (what a hand carries hides
+        the parts it passes): not for the carried part itself, where the held pose explains
+        the frame (not ``lost``): there its seat shows what it covered."""
+        return not (self.carried(pid) and not lost)
+
     def level_known(self, pid: str, frames: int, grasp_frames: int) -> bool:
         """Whether ``pid``'s reference level is settled: its first ``frames`` values were
         collected while it surely was there, or a hand has been on it (a part leaves only in

@@ -30,9 +30,15 @@ def test_only_the_part_whose_move_holds_the_pose_is_carried() -> None:
     st = _state()
     st.held_parts = {"shell"}
     assert not st.carried("shell")  # no hold now
+    assert st.doubts_near("shell", lost=False)
     st.hold_run = 3
     assert st.carried("shell")
     assert not st.carried("motor")
+    # a hand near the carried shell does not make its "gone" doubtful, unless the held
+    # pose does not explain the frame (the footprint is off the object, not on its seat)
+    assert not st.doubts_near("shell", lost=False)
+    assert st.doubts_near("shell", lost=True)
+    assert st.doubts_near("motor", lost=False)
 
 
 def _beaten(covered_from: int | None) -> list[tuple[str, int]]:

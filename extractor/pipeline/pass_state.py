@@ -308,17 +308,19 @@ class PassState:
             self.grasped.discard(q)
 
     def recovered(self, n_frames: int, step_groups: Sequence[Sequence[str]],
-                  ids: Sequence[str], register_s: float) -> RecoveredSequence:
-        """The recovered sequence once every frame (or every part) has been passed."""
+                  ids: Sequence[str], register_s: float, mates_frames: int = 90
+                  ) -> RecoveredSequence:
+        """The recovered sequence once every frame (or every part) has been passed;
+        ``mates_frames``: see in_reading_order."""
         poses, confs = self.poses, self.confs
         # Frames before the first part arrived show no object: the camera pose is carried on
         # from the last tracked frame with confidence 0 (the poses cover every frame).
         for f in range(min(poses) - 1, -1, -1):
             poses[f], confs[f] = poses[f + 1].copy(), 0.0
         rest, order = self._leftover_steps(step_groups, ids)
-        events, alone = place_by_fall(retime_late(in_reading_order(self.events, self.gone_since),
-                                                  self.late),
-                                      self.fall_of)
+        step_of = {p: i for i, g in enumerate(step_groups) for p in g}
+        events, alone = place_by_fall(retime_late(in_reading_order(
+            self.events, self.gone_since, step_of, mates_frames), self.late), self.fall_of)
         seq = assemble_steps(events, rest, n_frames, alone, order if order else None)
         never_judged = set(ids) - self.seen_big
         return RecoveredSequence(seq, poses, confs, _removal_frames(events),
@@ -347,7 +349,9 @@ def looks_lost(conf: float, good: float, lost_confidence: float, lost_share: flo
     return conf < max(lost_confidence, lost_share * good)
 
 
-def in_reading_order(events: Sequence[Event], gone_since: dict[str, int]) -> list[Event]:
+def in_reading_order(events: Sequence[Event], gone_since: dict[str, int],
+                     step_of: dict[str, int] | None = None, mates_frames: int = 0
+                     ) -> list[Event]:
     """The removal events in the order the pass read their parts' going, not the order
     they were found: a part seen gone while hands still worked next to it is found only
     once they are clear, often after parts that left later (a seat lifted off before the
@@ -356,8 +360,24 @@ def in_reading_order(events: Sequence[Event], gone_since: dict[str, int]) -> lis
     by its onset, which also walks back over frames it was still judged there in (a thin
     column whose P(O_k) drifts just over its level for a hundred frames). The order is
     safe: a part is judged only while nothing blocks it, so that run never starts before
-    what blocked it had gone. Ties keep the order found."""
-    return sorted(events, key=lambda ev: -gone_since.get(ev[0], ev[1]))
+    what blocked it had gone. Ties keep the order found.
+
+    Step-mates (one of the author's steps, ``step_of``: a hub and its tyre) read within
+    ``mates_frames`` of the first of them stay together, at that first one's place: they
+    leave one after the other, and a part found late whose run began between theirs (a
+    hub judged gone 300 frames after it went) would split the step in two."""
+    def frame(ev: Event) -> int:
+        return gone_since.get(ev[0], ev[1])
+    blocks: list[tuple[int, int | None, list[Event]]] = []  # (first frame, step, events)
+    for ev in sorted(events, key=lambda e: -frame(e)):
+        step = (step_of or {}).get(ev[0])
+        mate = next((b for b in blocks if step is not None and b[1] == step
+                     and b[0] - frame(ev) <= mates_frames), None)
+        if mate is None:
+            blocks.append((frame(ev), step, [ev]))
+        else:
+            mate[2].append(ev)
+    return [ev for _, _, block in blocks for ev in block]
 
 
 def _removal_frames(events: Sequence[Event]) -> dict[str, int]:

@@ -112,6 +112,9 @@ class SequenceSettings:
     # back in sight after this many frames out of it, a part's fall clock starts again
     # (PassState.note_sight: seen from elsewhere, in another light)
     sight_gap_frames: int = 30
+    # step-mates (a hub and its tyre) seen going within this many frames of the first of
+    # them stay together in the order (pass_state.in_reading_order)
+    mates_frames: int = 90
     # removal relative to each part's own level: P(O_k) of its first informative frames
     # (while it is surely present) is its reference; it is removed below
     # min(t_removed, removal_share * reference), and a reference under min_reference means
@@ -345,7 +348,8 @@ class SequenceExtractor:
                 progress(done + 1, n_frames)
         frames.finish()
         frames.close()
-        return state.recovered(n_frames, self.step_groups, self.ids, self.register_s)
+        return state.recovered(n_frames, self.step_groups, self.ids, self.register_s,
+                               self.settings.mates_frames)
 
     def _start(self, n_frames: int, frame: Callable[[int], np.ndarray]) -> PassState:
         """The pass's state at the last frame: the assembled object registered there, the

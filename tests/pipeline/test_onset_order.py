@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from extractor.pipeline.pass_state import PassState
+from extractor.pipeline.pass_state import PassState, in_reading_order
 from extractor.pipeline.recovered import below_since, removal_onset
 from extractor.vision.removal import RemovalDetector, RemovalSettings
 from tests.pipeline.test_lost_pose import _frame, _pass
@@ -53,3 +53,26 @@ def test_the_events_are_placed_in_the_order_their_frames_were_read() -> None:
     # forwards: the hub, the tyre, then the seat (it was put on last)
     assert [s.parts for s in seq.steps] == [("hub",), ("tyre",), ("seat",)]
     assert seq.steps[-1].frames == (1101, 1216)
+
+
+def test_step_mates_stay_together_around_a_removal_found_late() -> None:
+    # read backwards: the rear hub goes at 1000, its tyre at 960; a front hub seen gone
+    # only from 980 (its removal found 300 frames late) falls between them
+    events = [("hub_rl", 1000, []), ("hub_fl", 980, []), ("tyre_rl", 960, [])]
+    step_of = {"hub_rl": 0, "tyre_rl": 0, "hub_fl": 1}
+    got = in_reading_order(events, {}, step_of, 90)
+    assert [e[0] for e in got] == ["hub_rl", "tyre_rl", "hub_fl"]
+    # ... without the step's grouping, or with mates read far apart, the frames decide
+    assert [e[0] for e in in_reading_order(events, {}, step_of, 30)] == \
+        ["hub_rl", "hub_fl", "tyre_rl"]
+    assert [e[0] for e in in_reading_order(events, {})] == ["hub_rl", "hub_fl", "tyre_rl"]
+    # the block sits at its first mate's place: a part read between the mates' frames
+    # but before the first of them stays before the block
+    events = [("seat", 1010, []), ("tyre_rl", 960, []), ("hub_rl", 1000, [])]
+    assert [e[0] for e in in_reading_order(events, {}, step_of, 90)] == \
+        ["seat", "hub_rl", "tyre_rl"]
+    # and the onset frames (gone_since) are what counts, not the frames found
+    assert [e[0] for e in in_reading_order([("tyre_rl", 700, []), ("hub_fl", 980, []),
+                                            ("hub_rl", 1000, [])],
+                                           {"tyre_rl": 960}, step_of, 90)] == \
+        ["hub_rl", "tyre_rl", "hub_fl"]

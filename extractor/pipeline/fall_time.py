@@ -75,8 +75,15 @@ def judged_there_at(history: Sequence[tuple[int, float, float]], fall: int,
     mix with its surroundings' colours), not as it left: a part that leaves while it can
     be judged is seen leaving by Eq. 1. ``history``: (frame, P(O_k), level) of the frames
     it was judged."""
-    return any(fall < frame <= fall + window and p_o >= level
-               for frame, p_o, level in history)
+    return judged_there(history, fall, fall + window + 1) > 0
+
+
+def judged_there(history: Sequence[tuple[int, float, float]], after: int, before: int) -> int:
+    """How many of the judged frames in ``history`` ((frame, P(O_k), level)) strictly
+    between video frames ``after`` and ``before`` found the part there (P(O_k) at or above
+    its removal level): the one count both vetoes of a late retime ask (judged_there_at,
+    and PassState.judged_present over the frames since the fall)."""
+    return sum(1 for frame, p_o, level in history if after < frame < before and p_o >= level)
 
 
 def mate_fall(series: Sequence[tuple[int, float]], mate_falls: Sequence[int],

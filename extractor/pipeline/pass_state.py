@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from extractor.output.labels import Circle
-from extractor.pipeline.fall_time import fall_frame, place_by_fall, retime_late
+from extractor.pipeline.fall_time import fall_frame, judged_there, place_by_fall, retime_late
 from extractor.pipeline.recovered import RecoveredSequence, assemble_steps
 from extractor.vision.inference import BlockerSets, is_free
 from extractor.vision.removal import PartObservation, RemovalDetector
@@ -147,8 +147,7 @@ class PassState:
         """How many of ``pid``'s judged frames (its last ``history_frames``) strictly
         between video frames ``after`` and ``before`` found it there (P(O_k) at or above
         its removal level)."""
-        return sum(1 for f, p_o, level in self.history.get(pid, [])
-                   if after < f < before and p_o >= level)
+        return judged_there(self.history.get(pid, []), after, before)
 
     def carried(self, pid: str) -> bool:
         """Whether ``pid`` is one of the large parts whose move holds the pose now: what a

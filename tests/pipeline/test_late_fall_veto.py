@@ -1,7 +1,8 @@
 """A detected part is moved back to an earlier fall of its evidence (BackwardPass._remove,
-``late``) only if it was not judged there in between (PassState.judged_present, fall_time.judged_there): car seed
-4's rear axle, a few pixels under its wheels until they had gone, had its noise fall beside
-the hand taking a tyre off, 840 frames before it was judged in its seat and then leaving."""
+``late``) only if it was not judged there in between (PassState.judged_present, counted by
+fall_time.judged_there): car seed 4's rear axle, a few pixels under its wheels until they
+had gone, had its noise fall beside the hand taking a tyre off, 840 frames before it was
+judged in its seat and then leaving."""
 
 from __future__ import annotations
 

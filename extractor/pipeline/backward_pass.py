@@ -350,8 +350,10 @@ class BackwardPass:
         # for hundreds of frames, and the onset (removal_onset) walks back over all of them
         if len(hist) > s.history_frames:
             del hist[:len(hist) - s.history_frames // 2]
-        if verdict is Verdict.BELOW and f.lost and not (
-                p_o < -level and p[0] >= 0.5 * f.total_px):
+        # the part that is most of the object's footprint shows clearly the colours of
+        # something else (under minus its level)
+        object_gone = p_o < -level and p[0] >= 0.5 * f.total_px
+        if verdict is Verdict.BELOW and f.lost and not object_gone:
             # a pose that does not explain the frame (f.lost) cannot say a part is missing:
             # while a hold keeps the pose of some frames ago the camera moves on, and the
             # footprints slide off what is still there (a thin axle first, by its width).
@@ -368,7 +370,8 @@ class BackwardPass:
             f.why[pid] += " outline"
             f.below_uncounted.add(pid)
             return None
-        if verdict is Verdict.BELOW and s.hand_clear_px >= 0 and st.doubts_near(pid, f.lost) \
+        if verdict is Verdict.BELOW and s.hand_clear_px >= 0 \
+                and st.doubts_near(pid, f.lost, object_gone) \
                 and hand_near_box(f.small_hands, box, s.hand_clear_px // s.stats_downscale):
             # a part leaves in a hand, and what the hand carries past other parts hides
             # them (a bumper carried across the grille): "gone" counts only once the hands
@@ -376,7 +379,9 @@ class BackwardPass:
             # stays a suspect for the hypotheses. Not for the part whose move holds the
             # pose (a shell lifted off): at the held pose its seat shows what it covered,
             # where that pose explains the frame (not lost: a track lost under the hold,
-            # the shell's footprint off the object, is no sight of its seat)
+            # the shell's footprint off the object, is no sight of its seat), or where it
+            # was most of the object and has gone (object_gone: a base carried off the
+            # table leaves nothing for any pose to explain)
             f.why[pid] += " near"
             f.below_uncounted.add(pid)
             return None

@@ -155,11 +155,14 @@ class PassState:
         itself, so a hand near it does not make its "gone" doubtful."""
         return self.hold_run > 0 and pid in self.held_parts
 
-    def doubts_near(self, pid: str, lost: bool) -> bool:
+    def doubts_near(self, pid: str, lost: bool, object_gone: bool = False) -> bool:
         """Whether a hand near ``pid`` makes its "gone" doubtful (what a hand carries hides
         the parts it passes): not for the carried part itself, where the held pose explains
-        the frame (not ``lost``): there its seat shows what it covered."""
-        return not (self.carried(pid) and not lost)
+        the frame (not ``lost``): there its seat shows what it covered; nor where the
+        carried part is most of the object and its seat clearly shows something else
+        (``object_gone``: the base carried away, nothing left that could explain the frame,
+        so a lost pose is what an empty table looks like)."""
+        return not (self.carried(pid) and (not lost or object_gone))
 
     def level_known(self, pid: str, frames: int, grasp_frames: int) -> bool:
         """Whether ``pid``'s reference level is settled: its first ``frames`` values were

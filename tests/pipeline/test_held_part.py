@@ -41,6 +41,21 @@ def test_only_the_part_whose_move_holds_the_pose_is_carried() -> None:
     assert st.doubts_near("motor", lost=False)
 
 
+def test_a_carried_part_that_was_the_object_is_gone_even_at_a_lost_pose() -> None:
+    """The last large part carried away (a base lifted off the table): nothing is left to
+    explain the frame, so the pose looks lost, yet its seat clearly shows something else
+    (object_gone) and a hand near it is the hand carrying it."""
+    st = _state()
+    st.held_parts = {"shell"}
+    st.hold_run = 12
+    assert not st.doubts_near("shell", lost=True, object_gone=True)
+    assert st.doubts_near("shell", lost=True, object_gone=False)
+    # what is not carried stays doubtful: the hand may be carrying something across it
+    assert st.doubts_near("motor", lost=True, object_gone=True)
+    st.hold_run = 0  # no hold: nothing is carried
+    assert st.doubts_near("shell", lost=True, object_gone=True)
+
+
 def _beaten(covered_from: int | None) -> list[tuple[str, int]]:
     """Frames 100, 99, ...: the model without the motor fits 0.25 better than the whole
     one for 8 frames; from frame index ``covered_from`` on a hand covers the motor."""

@@ -1,13 +1,14 @@
 """Texture the model with the video's own colours.
 
-Each part gets an atlas (xatlas unwraps it; trimesh's UV convention, v up). Every atlas texel
-knows the surface point and normal it stands for. Each tracked frame then votes for the colour
-of the texels it sees: a texel counts in a frame when it projects inside the image, is not
-under a hand or tool, and survives a depth test against a render of all parts present (so a
-part hidden behind another never takes the other's colour). Votes are weighted by how squarely
-the camera sees the surface (cos^2 of the view angle) and blended over many frames. Texels no
-frame saw are inpainted from their neighbours in the atlas (cv2.inpaint, Telea), and a part no
-frame saw keeps its base colour.
+Each part gets an atlas (xatlas unwraps it, in a child process that is killed if it
+hangs: uv_charts.py; trimesh's UV convention, v up). Every atlas texel knows the surface
+point and normal it stands for. Each tracked frame then votes for the colour of the texels it
+sees: a texel counts in a frame when it projects inside the image, is not under a hand or
+tool, and survives a depth test against a render of all parts present (so a part hidden
+behind another never takes the other's colour). Votes are weighted by how squarely the camera
+sees the surface (cos^2 of the view angle) and blended over many frames. Texels no frame saw
+are inpainted from their neighbours in the atlas (cv2.inpaint, Telea), and a part no frame
+saw keeps its base colour.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import cv2
 import numpy as np
 import trimesh
 
+from extractor.output.uv_charts import parametrize
 from extractor.render.projection import IntrinsicsLike
 
 MIN_COS = 0.15  # grazing views smear texels across the surface: ignore them
@@ -57,10 +59,8 @@ class UnwrappedPart:
 def unwrap_part(name: str, mesh: trimesh.Trimesh, base_rgb: tuple[float, float, float],
                 size_px: int = 256) -> UnwrappedPart:
     """UV-unwrap ``mesh`` with xatlas and sample one surface point per covered texel."""
-    import xatlas
-
-    vmap, faces, uv = xatlas.parametrize(np.asarray(mesh.vertices, np.float32),
-                                         np.asarray(mesh.faces, np.uint32))
+    vmap, faces, uv = parametrize(np.asarray(mesh.vertices, np.float32),
+                                  np.asarray(mesh.faces, np.uint32))
     verts = np.asarray(mesh.vertices, np.float64)[vmap]
     faces = faces.astype(np.int64)
     s = size_px

@@ -76,9 +76,9 @@ class BackwardPass:
             return
         hidden = st.undetectable | st.colourless
         for pid in sorted(st.present):
-            fell = st.fall_of_part(pid)
-            if fell is None:
-                fell = st.fell_before.get(pid)  # seen before a large part's removal
+            # ... where it fell clearly (fall_time.fell_clearly): one that still reads more
+            # like itself than its surroundings is placed by the author's steps (recovered)
+            fell = st.clear_fall_of_part(pid, self.s.clear_below)
             if fell is None:
                 continue
             bound = free_from(pid, st.events, self.ex.blockers, hidden)
@@ -366,6 +366,16 @@ class BackwardPass:
             f.why[pid] += " lost"
             f.below_uncounted.add(pid)
             return None
+        if verdict is Verdict.BELOW and p_o >= s.clear_below:
+            # faint: under its level but reading still more like the part than like what is
+            # around it (P(O_k) >= 0). Every removal seen on the benchmark videos read under
+            # -0.3 (the seat shows the colours of something else); a part whose seat is of
+            # nearly its own colour (a dark steering column on a dark chassis) hovers about
+            # its level long after it left, and where the light changes, long before: such a
+            # frame neither counts nor resets the count
+            f.why[pid] += " faint"
+            f.below_uncounted.add(pid)
+            return None
         if verdict is Verdict.BELOW and pid in f.outline_present:
             f.why[pid] += " outline"
             f.below_uncounted.add(pid)
@@ -482,7 +492,7 @@ class BackwardPass:
         st.events.append((pid, at, inferred))
         if s.fall_timing:
             for q in gone:
-                fell = st.fall_of_part(q)
+                fell = st.clear_fall_of_part(q, s.clear_below, before=False)
                 if fell is not None:
                     st.fall_of[q] = fell
             # one without a fall goes with its step-mates inferred with it that have one (a
@@ -504,4 +514,4 @@ class BackwardPass:
             ex.tracker.init_histograms(f.img, ex.masks(rest_model, st.pose, ex.k), f.hands)
             # parts it hid (seats under a shell) were judged on the few pixels that showed
             # through, and the light on what is left changed (the shell's shadow is gone)
-            st.restart_levels(ex.colours.learned, ex.index)
+            st.restart_levels(ex.colours.learned, ex.index, s.clear_below)

@@ -86,6 +86,17 @@ def judged_there(history: Sequence[tuple[int, float, float]], after: int, before
     return sum(1 for frame, p_o, level in history if after < frame < before and p_o >= level)
 
 
+def fell_clearly(series: Sequence[tuple[int, float]], fall: int, below: float = 0.0,
+                 n: int = 60) -> bool:
+    """Whether the part's evidence (``series``: (frame, P(O_k)) in reading order) read under
+    ``below`` in the median of the up to ``n`` values from ``fall`` on: its seat showed the
+    colours of something else, not a mix that still reads more like the part (a dark
+    steering column over a dark chassis: about +0.2 for hundreds of frames after it left,
+    and after a change of light long before)."""
+    after = [v for f, v in series if f <= fall][:n]
+    return bool(after) and float(np.median(after)) < below
+
+
 def mate_fall(series: Sequence[tuple[int, float]], mate_falls: Sequence[int],
               early_n: int = 15, min_level: float = 0.3, present_share: float = 0.75,
               hold_frames: int = 60) -> int | None:

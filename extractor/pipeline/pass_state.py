@@ -15,7 +15,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from extractor.output.labels import Circle
-from extractor.pipeline.fall_time import fall_frame, judged_there, place_by_fall, retime_late
+from extractor.pipeline.fall_time import (
+    fall_frame,
+    fell_clearly,
+    judged_there,
+    place_by_fall,
+    retime_late,
+)
 from extractor.pipeline.recovered import RecoveredSequence, assemble_steps
 from extractor.vision.inference import BlockerSets, is_free
 from extractor.vision.removal import PartObservation, RemovalDetector
@@ -91,6 +97,7 @@ class PassState:
     out_of_sight: dict[str, int] = field(default_factory=dict)
     # part -> the fall its evidence showed in an earlier stretch of sight (note_sight)
     fell_in_view: dict[str, int] = field(default_factory=dict)
+    clear_in_view: set[str] = field(default_factory=set)  # ... those that were clear
     # part still present -> the fall its evidence showed before restart_levels cleared it
     fell_before: dict[str, int] = field(default_factory=dict)
 
@@ -281,8 +288,26 @@ class PassState:
             fell = self.fall_of_part(pid)
             if fell is not None:
                 self.fell_in_view[pid] = fell
+                if fell_clearly(self.evidence[pid], fell):
+                    self.clear_in_view.add(pid)
+                else:
+                    self.clear_in_view.discard(pid)
             self.evidence[pid] = []
         self.out_of_sight[pid] = 0
+
+    def clear_fall_of_part(self, pid: str, clear_below: float, before: bool = True
+                           ) -> int | None:
+        """fall_of_part where the evidence after it read under ``clear_below``
+        (fall_time.fell_clearly): a fall that still reads more like the part (a front
+        bumper carried past a headlight) places nothing. Else, with ``before``, the clear
+        fall seen before a restart of its levels (restart_levels)."""
+        fell = self.fall_of_part(pid)
+        if fell is not None:
+            clear = pid in self.clear_in_view if pid in self.fell_in_view else \
+                fell_clearly(self.evidence.get(pid, []), fell, clear_below)
+            if clear:
+                return fell
+        return self.fell_before.get(pid) if before else None
 
     def fall_of_part(self, pid: str) -> int | None:
         """The first fall (fall_time.fall_frame) of ``pid``'s evidence since its clock last
@@ -291,15 +316,16 @@ class PassState:
             return self.fell_in_view[pid]
         return fall_frame(self.evidence.get(pid, []), touches=self.touches.get(pid, []))
 
-    def restart_levels(self, learned: np.ndarray, index: dict[str, int]) -> None:
+    def restart_levels(self, learned: np.ndarray, index: dict[str, int],
+                       clear_below: float = 0.0) -> None:
         """Every present part's colour model and reference level start again (after a large
         part has gone: the light on what is left changed, and what it hid was judged on the
         few pixels that showed through)."""
         for q in self.present:
             # the fall clock starts again too; a fall it had seen is kept for a part that
-            # is never seen leaving afterwards (BackwardPass.finish)
+            # is never seen leaving afterwards (BackwardPass.finish), where it was clear
             fell = self.fall_of_part(q)
-            if fell is not None:
+            if fell is not None and fell_clearly(self.evidence.get(q, []), fell, clear_below):
                 self.fell_before[q] = fell
             self.fell_in_view.pop(q, None)
             learned[index[q]] = False

@@ -127,6 +127,9 @@ class SequenceSettings:
     # min(t_track, learn_share * reference); 0: every part learns in every confident frame
     learn_share: float = 0.8
     removal_share: float = 0.5
+    # ... and a frame counts towards a removal only with P(O_k) under this too: the seat
+    # reads more like the surroundings than like the part (above it, under the level: faint)
+    clear_below: float = 0.0
     min_reference: float = 0.25
     # a part is judged gone only in frames with no hand within this many pixels (or the
     # part's own size, if larger) of its box; negative: hands near do not matter

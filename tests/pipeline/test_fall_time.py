@@ -6,6 +6,7 @@ import numpy as np
 
 from extractor.pipeline.fall_time import (
     fall_frame,
+    fell_clearly,
     free_from,
     judged_there_at,
     mate_fall,
@@ -176,3 +177,22 @@ def test_a_fall_as_the_part_stops_being_judgeable_is_not_a_late_removal() -> Non
     assert not judged_there_at(hist, 1500)
     # ... and one judged just before, but already below its level, was leaving
     assert not judged_there_at([(f, 0.2, 0.45) for f in range(2100, 2003, -1)], 2003)
+
+
+def test_a_fall_is_clear_only_where_the_seat_reads_like_something_else() -> None:
+    """fell_clearly: after a part left, its seat shows the colours of something else
+    (P(O_k) under 0); a dark steering column over a dark chassis reads about +0.2 for
+    hundreds of frames after its evidence "fell" from +0.6, which places nothing."""
+    gone = _series([(40, 0.8), (80, -0.6)])
+    faint = _series([(40, 0.6), (80, 0.2)])
+    for s in (gone, faint):
+        fell = fall_frame(s)
+        assert fell is not None and abs(fell - (1000 - 40)) <= 4
+    assert fell_clearly(gone, fall_frame(gone) or 0)
+    assert not fell_clearly(faint, fall_frame(faint) or 0)
+    # only the values from the fall on count, up to n of them: a part seen clearly gone
+    # right after its fall but reading like itself again much later (another light)
+    later = _series([(40, 0.8), (60, -0.6), (200, 0.4)])
+    assert fell_clearly(later, 960, n=60)
+    assert not fell_clearly(later, 960, n=300)
+    assert not fell_clearly(gone, 0)  # nothing after that frame: no evidence of a fall

@@ -55,3 +55,19 @@ def test_a_fall_seen_before_the_levels_restarted_still_places_the_leftover() -> 
     assert bp.st.evidence["column"] == []
     bp.finish()
     assert abs(bp.st.late["column"] - 700) <= 5 and not bp.st.present
+
+
+def test_a_faint_fall_places_nothing_before_or_after_the_levels_restart() -> None:
+    """A dark column over a dark chassis: its evidence goes from 0.6 to 0.2 beside a hand
+    and stays there; its seat never reads like something else, so it is not placed at that
+    "fall" (it goes where the author's steps put it), before or after a restart."""
+    faint = [(f, 0.6 if f > 700 else 0.2) for f in range(999, 400, -1)]
+    bp = _pass({"column": faint}, {"column": [702]})
+    assert bp.st.fall_of_part("column") is not None  # the drop is there ...
+    bp.finish()
+    assert bp.st.present == {"column"} and "column" not in bp.st.late  # ... but not clear
+    bp = _pass({"column": faint}, {"column": [702]})
+    bp.st.restart_levels(np.ones(1, bool), {"column": 0})
+    assert "column" not in bp.st.fell_before
+    bp.finish()
+    assert bp.st.present == {"column"}

@@ -87,14 +87,28 @@ def judged_there(history: Sequence[tuple[int, float, float]], after: int, before
 
 
 def fell_clearly(series: Sequence[tuple[int, float]], fall: int, below: float = 0.0,
-                 n: int = 60) -> bool:
+                 n: int = 60, early_n: int = 15, window: int = 9,
+                 back_share: float = 0.75) -> bool:
     """Whether the part's evidence (``series``: (frame, P(O_k)) in reading order) read under
     ``below`` in the median of the up to ``n`` values from ``fall`` on: its seat showed the
     colours of something else, not a mix that still reads more like the part (a dark
     steering column over a dark chassis: about +0.2 for hundreds of frames after it left,
-    and after a change of light long before)."""
-    after = [v for f, v in series if f <= fall][:n]
-    return bool(after) and float(np.median(after)) < below
+    and after a change of light long before); and never came back: no ``window`` values in
+    a row after it with a median of ``back_share`` of its early level (the median of its
+    first ``early_n`` values) or more. Frames are read backwards through an assembly: a part
+    that has left is not seen in its seat again; one whose colours return was hidden (a
+    front bumper carried past a headlight: -0.6 for 30 frames, then +0.8 again)."""
+    after = [v for f, v in series if f <= fall]
+    if not after or float(np.median(after[:n])) >= below:
+        return False
+    if len(series) < early_n or len(after) < window:
+        return True
+    early = float(np.median([v for _, v in series[:early_n]]))
+    if early <= 0:
+        return True
+    runs = np.median(np.lib.stride_tricks.sliding_window_view(np.asarray(after), window),
+                     axis=1)
+    return not bool((runs >= back_share * early).any())
 
 
 def mate_fall(series: Sequence[tuple[int, float]], mate_falls: Sequence[int],

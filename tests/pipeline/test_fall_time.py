@@ -196,3 +196,17 @@ def test_a_fall_is_clear_only_where_the_seat_reads_like_something_else() -> None
     assert fell_clearly(later, 960, n=60)
     assert not fell_clearly(later, 960, n=300)
     assert not fell_clearly(gone, 0)  # nothing after that frame: no evidence of a fall
+
+
+def test_a_fall_whose_colours_come_back_was_a_part_hidden_not_gone() -> None:
+    """A front bumper carried past a headlight: its evidence reads -0.6 for 30 frames, then
+    rises again through +0.3 to its early +0.85. Read backwards through an assembly, a part
+    that has left is never in its seat again: that dip places nothing. Its real fall later,
+    which stays down, does."""
+    s = _series([(40, 0.85), (30, -0.6), (15, 0.3), (40, 0.85), (60, -0.9)])
+    dip, real = 1000 - 40, 1000 - 125
+    assert not fell_clearly(s, dip)
+    assert fell_clearly(s, real)
+    # coming back only part of the way (a seat whose other side reads like the part) is
+    # no return: the dark column's seat at +0.4 of an early 0.8
+    assert fell_clearly(_series([(40, 0.8), (60, -0.6), (200, 0.4)]), 960)

@@ -31,6 +31,9 @@ from extractor.vision.removal import PartObservation, Verdict
 if TYPE_CHECKING:
     from extractor.pipeline.sequence import SequenceExtractor
 
+# background_shift_px's input for one frame: (previous grey, grey, keep-out mask)
+_ShiftInput = tuple[np.ndarray, np.ndarray, np.ndarray]
+
 
 class BackwardPass:
     """The per-frame work of ``SequenceExtractor.run`` on the state it carries."""
@@ -45,7 +48,8 @@ class BackwardPass:
         self.fast = replace(self.slow, scales_px=self.s.confident_scales_px)
         self.ahead = HandsAhead(ex._segment_hands, frame)  # the next frame's hands, segmented
         self.prev_grey: np.ndarray | None = None  # the frame read before, grey, half size
-        self.shifts: list[float | None] = []  # the background's last shifts (camera_moves)
+        # the background's last shifts (camera_moves), or what measures them
+        self.shifts: list[float | _ShiftInput | None] = []
 
     def step(self, i: int, done: int) -> None:
         """Frame ``i``, the ``done``-th of the pass."""
@@ -168,9 +172,12 @@ class BackwardPass:
     def background_shift(self, f: FrameState) -> None:
         """The background's image motion since the frame read before (camera_motion.py),
         outside the object's box grown by ``object_band_px`` and the hands; kept for the last
-        three frames (None: unknown, a plain table or a cut)."""
+        three frames (None: unknown, a plain table or a cut). Measured only when asked
+        (camera_moves, when a hold would start: a few frames of the pass), from the grey
+        frames and masks kept here: the corner flow costs ~3 ms a frame, a tenth of the
+        pass's, and the same shifts come out whenever they are measured."""
         grey = grey_small(f.img)
-        shift = None
+        shift: float | _ShiftInput | None = None
         if self.prev_grey is not None:
             fp = self.st.footprint
             rows, cols = np.flatnonzero(fp.any(axis=1)), np.flatnonzero(fp.any(axis=0))
@@ -179,17 +186,25 @@ class BackwardPass:
                 m = self.s.object_band_px
                 keep_out[max(0, rows[0] - m):rows[-1] + m + 1,
                          max(0, cols[0] - m):cols[-1] + m + 1] = True
-            shift = background_shift_px(self.prev_grey, grey, keep_out)
+            shift = (self.prev_grey, grey, keep_out)
         self.prev_grey = grey
         self.shifts = [*self.shifts[-2:], shift]
         if self.ex.trace is not None:
-            self.ex.trace(f.i, {"~camera": "unknown" if shift is None else f"{shift:.1f}px"})
+            got = self._measured()[-1]
+            self.ex.trace(f.i, {"~camera": "unknown" if got is None else f"{got:.1f}px"})
+
+    def _measured(self) -> list[float | None]:
+        """The last shifts, measuring those not measured yet (background_shift)."""
+        got = [background_shift_px(*x) if isinstance(x, tuple) else x for x in self.shifts]
+        self.shifts = list(got)
+        return got
 
     def camera_moves(self) -> bool:
         """Whether the background moved more than ``camera_moving_px`` a frame in the median
         of the last three frames (one frame's jump, a flash or a blur, is no turn; unknown
         counts as still)."""
-        known = [x for x in self.shifts if x is not None]
+        # through the class: the test's stand-in has the shifts, not the methods
+        known = [x for x in BackwardPass._measured(self) if x is not None]
         return len(known) >= 2 and float(np.median(known)) > self.s.camera_moving_px
 
     def recover(self, f: FrameState, holding: bool) -> None:

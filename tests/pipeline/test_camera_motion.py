@@ -3,6 +3,8 @@ moved by known amounts, with an object and a hand that move on their own."""
 
 from __future__ import annotations
 
+import itertools
+
 import cv2
 import numpy as np
 
@@ -43,3 +45,42 @@ def test_no_answer_on_a_plain_background_or_across_a_cut() -> None:
     assert background_shift_px(a, a[:, :-2], keep_out) is None  # sizes differ
     everything = np.ones((360, 640), bool)  # nothing outside the object and hands
     assert background_shift_px(a, a, everything) is None
+
+
+def test_the_pass_measures_shifts_only_when_asked_and_gets_the_same(monkeypatch) -> None:
+    """BackwardPass.background_shift keeps what the shift needs; camera_moves measures the
+    last three then (a hold about to start), with the values measuring at once gives."""
+    from types import SimpleNamespace
+
+    from extractor.pipeline import backward_pass
+    from extractor.pipeline.backward_pass import BackwardPass
+    from extractor.pipeline.pass_state import FrameState
+
+    calls: list[int] = []
+    real = backward_pass.background_shift_px
+
+    def counted(*a: np.ndarray) -> float | None:
+        calls.append(1)
+        return real(*a)
+
+    monkeypatch.setattr(backward_pass, "background_shift_px", counted)
+    scene = _scene(3)
+    footprint = np.zeros((360, 640), bool)
+    footprint[120:240, 240:400] = True
+    bp = BackwardPass.__new__(BackwardPass)
+    bp.s = SimpleNamespace(object_band_px=25, camera_moving_px=2.0)  # type: ignore[assignment]
+    bp.st = SimpleNamespace(footprint=footprint)  # type: ignore[assignment]
+    bp.ex = SimpleNamespace(trace=None)  # type: ignore[assignment]
+    bp.prev_grey, bp.shifts = None, []
+    frames = [_frame(scene, -6 * k, -2 * k) for k in range(6)]  # the camera turning
+    box = np.zeros_like(footprint)
+    box[120 - 25:240 + 25, 240 - 25:400 + 25] = True  # the footprint's box, grown by the band
+    eager = [real(grey_small(a), grey_small(b), box) for a, b in itertools.pairwise(frames)]
+    for k, img in enumerate(frames):
+        bp.background_shift(FrameState(100 - k, k, img, np.zeros((360, 640), bool),
+                                       None, set()))  # type: ignore[arg-type]
+    assert calls == []  # nothing measured yet
+    assert bp.camera_moves()
+    assert len(calls) == 3  # the last three, once
+    assert bp.shifts == eager[-3:]
+    assert bp.camera_moves() and len(calls) == 3  # measured values are kept

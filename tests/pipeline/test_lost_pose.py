@@ -2,33 +2,20 @@
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
 
 from extractor.pipeline.backward_pass import BackwardPass
-from extractor.pipeline.pass_state import FrameState, PassState, looks_lost
+from extractor.pipeline.pass_state import FrameState, looks_lost
 from extractor.pipeline.sequence import SequenceSettings
-from extractor.vision.removal import RemovalDetector, Verdict
+from extractor.vision.removal import Verdict
+from tests.pipeline.stand_in_pass import stand_in_pass
 
 IDS = ["axle", "motor"]
 
 
 def _pass() -> BackwardPass:
-    """A BackwardPass on a stand-in extractor: two parts, both with learned colours and a
-    reference level of 0.9 (surely there until now), both free to leave."""
-    s = SequenceSettings()
-    ex = SimpleNamespace(index={p: i for i, p in enumerate(IDS)}, trace=None,
-                         colours=SimpleNamespace(learned=np.ones(len(IDS), bool)))
-    bp = BackwardPass.__new__(BackwardPass)
-    bp.ex, bp.s, bp.rs = ex, s, s.removal  # type: ignore[assignment]
-    st = PassState.start(IDS, np.eye(4), np.zeros((8, 8), bool), RemovalDetector(s.removal),
-                         100, s.register_every)
-    for p in IDS:
-        st.reference[p] = [0.9] * s.reference_frames
-        st.early[p] = [0.9] * s.reference_frames
-    bp.st = st
-    return bp
+    """Both parts with learned colours and a reference level of 0.9, free to leave."""
+    return stand_in_pass(IDS, 0.9)
 
 
 def _frame(i: int, conf: float, good: float) -> FrameState:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import atexit
 import json
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -152,6 +153,9 @@ def _serve(stdin: IO[bytes], stdout: IO[bytes]) -> None:
 
 
 if __name__ == "__main__":
+    # Ctrl-C in the terminal reaches the child too: it is the parent's to stop (it closes
+    # the pipe, or kills it), without a second traceback from here
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     # the answers go on a copy of stdout; anything printed (by xatlas or a library it
     # loads) goes to stderr instead of into the arrays
     answers = os.fdopen(os.dup(1), "wb")

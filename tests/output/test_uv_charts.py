@@ -64,3 +64,20 @@ def test_headers_asking_for_odd_types_or_sizes_are_refused() -> None:
                  b'{"dtype": "<f4", "shape": [1073741824]}\n', b'[1, 2]\n'):
         with pytest.raises(ValueError):
             uv_charts.recv_array(io.BytesIO(head + b"\0" * 64))
+
+
+def test_ctrl_c_is_the_parents_to_handle_and_a_closed_pipe_ends_the_child() -> None:
+    import signal
+    import time
+
+    box = trimesh.creation.box()
+    uv_charts.parametrize(box.vertices, box.faces)
+    child = uv_charts._child
+    assert child is not None and child.stdin is not None
+    child.send_signal(signal.SIGINT)  # what a terminal's Ctrl-C sends the whole group
+    time.sleep(0.3)
+    assert child.poll() is None
+    assert len(uv_charts.parametrize(box.vertices, box.faces)[1]) == len(box.faces)
+    child.stdin.close()  # the parent going away
+    assert child.wait(10) == 0
+    uv_charts._stop()

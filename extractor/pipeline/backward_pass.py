@@ -447,7 +447,9 @@ class BackwardPass:
     # -- removals ------------------------------------------------------------------------
     def apply_removals(self, f: FrameState) -> None:
         """The parts found gone in this frame, by Eq. 1 or by the outline, each with the
-        not-yet-removed parts that blocked it (inferred just before)."""
+        not-yet-removed parts that blocked it (inferred just before). Of several Eq. 1
+        finds in one frame, only the first to begin (the largest of those) stands: the
+        others were measured with it still in the model, and are counted again."""
         s, rs, st, ex = self.s, self.rs, self.st, self.ex
         counts = False  # the winner is not under a hand
         if f.winner is not None:
@@ -460,9 +462,25 @@ class BackwardPass:
                    and ps[3] > rs.max_hand_share}
         st.count_beaten(f.i, f.cands, f.hyp_confs, s.hypothesis_evidence, covered)
         gone_by_outline = st.gone_by_outline(s.hypothesis_wins, rs.frames_below)
-        for pid, at in st.detector.update(f.i, f.observations) + gone_by_outline:
-            if pid in st.present:
-                self._remove(f, pid, at)
+        # the removal that began first (in reading order), the largest of those, is the
+        # cause of the others' in the same frame, if any
+        found = sorted(st.detector.update(f.i, f.observations), key=lambda pa: (
+            -pa[1], -f.observations[pa[0]].footprint_px if pa[0] in f.observations else 0))
+        removed = False
+        for pid, at in found + gone_by_outline:
+            if pid not in st.present:
+                continue
+            if removed and (pid, at) not in gone_by_outline:
+                # its frames below were measured at poses fitted to a model that still
+                # held the part just removed (a front bumper carried off drags the pose,
+                # and the thin grille's footprint slides off the grille): its count
+                # starts again on the corrected model, its history kept for the onset
+                st.detector.forget(pid)
+                if self.ex.trace is not None:
+                    self.ex.trace(f.i, {"~recount": f"{pid}@{at}"})
+                continue
+            self._remove(f, pid, at)
+            removed = True
 
     def _remove(self, f: FrameState, pid: str, at: int) -> None:
         """``pid`` left at (about) frame ``at``: its removal event, the parts inferred with

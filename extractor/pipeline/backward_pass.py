@@ -82,7 +82,7 @@ class BackwardPass:
         for pid in sorted(st.present):
             # ... where it fell clearly (fall_time.fell_clearly): one that still reads more
             # like itself than its surroundings is placed by the author's steps (recovered)
-            fell = st.clear_fall_of_part(pid, self.s.clear_below)
+            fell = st.clear_fall_of_part(pid)
             if fell is None:
                 continue
             bound = free_from(pid, st.events, self.ex.blockers, hidden)
@@ -203,8 +203,7 @@ class BackwardPass:
         """Whether the background moved more than ``camera_moving_px`` a frame in the median
         of the last three frames (one frame's jump, a flash or a blur, is no turn; unknown
         counts as still)."""
-        # through the class: the test's stand-in has the shifts, not the methods
-        known = [x for x in BackwardPass._measured(self) if x is not None]
+        known = [x for x in self._measured() if x is not None]
         return len(known) >= 2 and float(np.median(known)) > self.s.camera_moving_px
 
     def recover(self, f: FrameState, holding: bool) -> None:
@@ -383,11 +382,11 @@ class BackwardPass:
             return None
         if verdict is Verdict.BELOW and p_o >= s.clear_below:
             # faint: under its level but reading still more like the part than like what is
-            # around it (P(O_k) >= 0). Every removal seen on the benchmark videos read under
-            # -0.3 (the seat shows the colours of something else); a part whose seat is of
-            # nearly its own colour (a dark steering column on a dark chassis) hovers about
-            # its level long after it left, and where the light changes, long before: such a
-            # frame neither counts nor resets the count
+            # around it (P(O_k) >= clear_below, 0 by default). Every removal seen on the
+            # benchmark videos read under -0.3 (the seat shows the colours of something
+            # else); a part whose seat is of nearly its own colour (a dark steering column
+            # on a dark chassis) hovers about its level long after it left, and where the
+            # light changes, long before: such a frame neither counts nor resets the count
             f.why[pid] += " faint"
             f.below_uncounted.add(pid)
             return None
@@ -463,24 +462,20 @@ class BackwardPass:
         st.count_beaten(f.i, f.cands, f.hyp_confs, s.hypothesis_evidence, covered)
         gone_by_outline = st.gone_by_outline(s.hypothesis_wins, rs.frames_below)
         # the removal that began first (in reading order), the largest of those, is the
-        # cause of the others' in the same frame, if any
-        found = sorted(st.detector.update(f.i, f.observations), key=lambda pa: (
-            -pa[1], -f.observations[pa[0]].footprint_px if pa[0] in f.observations else 0))
-        removed = False
-        for pid, at in found + gone_by_outline:
-            if pid not in st.present:
-                continue
-            if removed and (pid, at) not in gone_by_outline:
-                # its frames below were measured at poses fitted to a model that still
-                # held the part just removed (a front bumper carried off drags the pose,
-                # and the thin grille's footprint slides off the grille): its count
-                # starts again on the corrected model, its history kept for the onset
-                st.detector.forget(pid)
-                if self.ex.trace is not None:
-                    self.ex.trace(f.i, {"~recount": f"{pid}@{at}"})
-                continue
-            self._remove(f, pid, at)
-            removed = True
+        # cause of the others found in the same frame, if any
+        found = sorted(st.detector.update(f.i, f.observations),
+                       key=lambda pa: (-pa[1], -f.observations[pa[0]].footprint_px))
+        for pid, at in found[1:]:
+            # its frames below were measured at poses fitted to a model that still held
+            # the first (a front bumper carried off drags the pose, and the thin grille's
+            # footprint slides off the grille): its count starts again on the corrected
+            # model, its history kept for the onset
+            st.detector.forget(pid)
+            if self.ex.trace is not None:
+                self.ex.trace(f.i, {"~recount": f"{pid}@{at}"})
+        for pid, at in found[:1] + gone_by_outline:
+            if pid in st.present:
+                self._remove(f, pid, at)
 
     def _remove(self, f: FrameState, pid: str, at: int) -> None:
         """``pid`` left at (about) frame ``at``: its removal event, the parts inferred with
@@ -525,7 +520,7 @@ class BackwardPass:
         st.events.append((pid, at, inferred))
         if s.fall_timing:
             for q in gone:
-                fell = st.clear_fall_of_part(q, s.clear_below, before=False)
+                fell = st.clear_fall_of_part(q, before=False)
                 if fell is not None:
                     st.fall_of[q] = fell
             # one without a fall goes with its step-mates inferred with it that have one (a
@@ -547,4 +542,4 @@ class BackwardPass:
             ex.tracker.init_histograms(f.img, ex.masks(rest_model, st.pose, ex.k), f.hands)
             # parts it hid (seats under a shell) were judged on the few pixels that showed
             # through, and the light on what is left changed (the shell's shadow is gone)
-            st.restart_levels(ex.colours.learned, ex.index, s.clear_below)
+            st.restart_levels(ex.colours.learned, ex.index)

@@ -98,19 +98,22 @@ class PassState:
     # part -> the fall its evidence showed in an earlier stretch of sight (note_sight)
     fell_in_view: dict[str, int] = field(default_factory=dict)
     clear_in_view: set[str] = field(default_factory=set)  # ... those that were clear
+    # a fall is clear where the evidence after it reads under this (fall_time.fell_clearly;
+    # SequenceSettings.clear_below)
+    clear_below: float = 0.0
     # part still present -> the fall its evidence showed before restart_levels cleared it
     fell_before: dict[str, int] = field(default_factory=dict)
 
     @classmethod
     def start(cls, ids: Sequence[str], pose: np.ndarray, footprint: np.ndarray,
-              detector: RemovalDetector, first_frame: int, register_every: int
-              ) -> PassState:
+              detector: RemovalDetector, first_frame: int, register_every: int,
+              clear_below: float = 0.0) -> PassState:
         """The state before the first (last in the video) frame: every part present."""
         overlap = {pid: 0.0 for pid in ids}
         return cls(present=set(ids), pose=pose, footprint=footprint, detector=detector,
                    poses={first_frame: pose}, overlap=overlap, overlap_t=dict(overlap),
                    reference={pid: [] for pid in ids}, early={pid: [] for pid in ids},
-                   last_try=-register_every)
+                   last_try=-register_every, clear_below=clear_below)
 
     def free_parts(self, blockers: BlockerSets) -> set[str]:
         """What could leave now. What holds parts back: the parts that can be judged (a
@@ -288,15 +291,14 @@ class PassState:
             fell = self.fall_of_part(pid)
             if fell is not None:
                 self.fell_in_view[pid] = fell
-                if fell_clearly(self.evidence[pid], fell):
+                if fell_clearly(self.evidence[pid], fell, self.clear_below):
                     self.clear_in_view.add(pid)
                 else:
                     self.clear_in_view.discard(pid)
             self.evidence[pid] = []
         self.out_of_sight[pid] = 0
 
-    def clear_fall_of_part(self, pid: str, clear_below: float, before: bool = True
-                           ) -> int | None:
+    def clear_fall_of_part(self, pid: str, before: bool = True) -> int | None:
         """fall_of_part where the evidence after it read under ``clear_below``
         (fall_time.fell_clearly): a fall that still reads more like the part (a front
         bumper carried past a headlight) places nothing. Else, with ``before``, the clear
@@ -304,7 +306,7 @@ class PassState:
         fell = self.fall_of_part(pid)
         if fell is not None:
             clear = pid in self.clear_in_view if pid in self.fell_in_view else \
-                fell_clearly(self.evidence.get(pid, []), fell, clear_below)
+                fell_clearly(self.evidence.get(pid, []), fell, self.clear_below)
             if clear:
                 return fell
         return self.fell_before.get(pid) if before else None
@@ -316,8 +318,7 @@ class PassState:
             return self.fell_in_view[pid]
         return fall_frame(self.evidence.get(pid, []), touches=self.touches.get(pid, []))
 
-    def restart_levels(self, learned: np.ndarray, index: dict[str, int],
-                       clear_below: float = 0.0) -> None:
+    def restart_levels(self, learned: np.ndarray, index: dict[str, int]) -> None:
         """Every present part's colour model and reference level start again (after a large
         part has gone: the light on what is left changed, and what it hid was judged on the
         few pixels that showed through)."""
@@ -325,7 +326,8 @@ class PassState:
             # the fall clock starts again too; a fall it had seen is kept for a part that
             # is never seen leaving afterwards (BackwardPass.finish), where it was clear
             fell = self.fall_of_part(q)
-            if fell is not None and fell_clearly(self.evidence.get(q, []), fell, clear_below):
+            if fell is not None and \
+                    fell_clearly(self.evidence.get(q, []), fell, self.clear_below):
                 self.fell_before[q] = fell
             self.fell_in_view.pop(q, None)
             learned[index[q]] = False

@@ -380,7 +380,7 @@ class SequenceExtractor:
         self._fit_hands(frame, near_end, {f: pose for f in near_end}, present)
         footprint = self.masks(self._model_of(frozenset(present)), pose, self.k).astype(bool)
         return PassState.start(self.ids, pose, footprint, RemovalDetector(s.removal), last,
-                               s.register_every)
+                               s.register_every, s.clear_below)
 
 
 def stderr_progress(label: str) -> Progress:

@@ -97,8 +97,10 @@ def test_a_turn_is_the_median_of_the_last_three_shifts() -> None:
     from extractor.pipeline.backward_pass import BackwardPass
 
     def moves(shifts: list[float | None]) -> bool:
-        fake = SimpleNamespace(shifts=shifts, s=SimpleNamespace(camera_moving_px=2.0))
-        return BackwardPass.camera_moves(fake)  # type: ignore[arg-type]
+        bp = BackwardPass.__new__(BackwardPass)
+        bp.shifts = list(shifts)
+        bp.s = SimpleNamespace(camera_moving_px=2.0)  # type: ignore[assignment]
+        return bp.camera_moves()
 
     assert moves([4.7, 5.6, 5.9])
     assert not moves([0.3, 38.0, 0.4])

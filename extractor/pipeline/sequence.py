@@ -284,6 +284,14 @@ class SequenceExtractor:
         return current
 
     # -- per-part evidence ---------------------------------------------------------------
+    @property
+    def judged_px(self) -> float:
+        """The fewest pixels (at the stats resolution) Eq. 1 judges a part on, or its fall
+        clock is believed on (RemovalSettings.min_judged_fill of the 25x25 box)."""
+        rs = self.settings.removal
+        need = rs.min_footprint_px / self.settings.stats_downscale
+        return rs.min_judged_fill * need * need
+
     def _part_stats(self, part_index: np.ndarray, bins: np.ndarray, hands: np.ndarray
                     ) -> dict[int, PartStats]:
         """Per visible part: (pixels, detectable footprint, solid footprint, hand share,
@@ -303,13 +311,15 @@ class SequenceExtractor:
         rs = self.settings.removal
         need = rs.min_footprint_px / self.settings.stats_downscale
         need_px = rs.min_footprint_fill * need * need
+        judged_px = self.judged_px
         out: dict[int, PartStats] = {}
         # every part's bounding box in one pass (label p + 1 is part p; -1 = nothing)
         slices = ndimage.find_objects(part_index.astype(np.int32) + 1, max_label=n_parts)
         for p in np.flatnonzero(count):
             sy, sx = slices[p]
             box = (int(sy.start), int(sy.stop) - 1, int(sx.start), int(sx.stop) - 1)
-            big = bool(box[1] - box[0] + 1 >= need and box[3] - box[2] + 1 >= need)
+            big = bool(box[1] - box[0] + 1 >= need and box[3] - box[2] + 1 >= need
+                       and count[p] >= judged_px)
             share = float(hand_n[p] / count[p])
             conf = float(diff_sum[p] / free_n[p]) if free_n[p] > 0 else 0.0
             out[int(p)] = (int(count[p]), big, big and bool(count[p] >= need_px), share, conf,

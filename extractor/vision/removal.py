@@ -17,7 +17,9 @@ undetectable: nothing is decided for them here; the graph-based inference (infer
 A footprint inside such a box that fills less than ``min_footprint_fill`` of the square is a
 sliver (an axle seen side-on, a taillight): it is judged, but the backward pass does not let
 it hold other parts back (in and out of its box from frame to frame, it would block a large
-part's removal in every other frame); ``footprint_is_solid`` tells.
+part's removal in every other frame); ``footprint_is_solid`` tells. One under
+``min_judged_fill`` of it (a hub's rim around its tyre) is too few pixels for Eq. 1's mean
+to say anything: undetectable, whatever its box.
 """
 
 from __future__ import annotations
@@ -35,6 +37,10 @@ class RemovalSettings:
     max_hand_share: float = 0.5
     min_footprint_px: int = 25
     min_footprint_fill: float = 0.5  # of min_footprint_px ** 2 pixels: under it, a sliver
+    # ... and under this share, too few pixels to judge at all: Eq. 1's mean over a hub's
+    # rim of 17 pixels (at the stats resolution) read -0.4 five frames in a row while the
+    # hub was still there; the smallest part seen leaving had 57
+    min_judged_fill: float = 0.2
     frames_below: int = 5  # consecutive informative frames below t_removed
 
 
@@ -79,7 +85,8 @@ def observe_part(pf_minus_pb: np.ndarray, footprint: np.ndarray, hands: np.ndarr
     n = int(np.count_nonzero(footprint))
     if n == 0:
         return PartObservation(Verdict.OFFSCREEN, None, 0, 0.0)
-    if not footprint_is_detectable(footprint, settings.min_footprint_px):
+    if not footprint_is_detectable(footprint, settings.min_footprint_px) or \
+            n < settings.min_judged_fill * settings.min_footprint_px ** 2:
         return PartObservation(Verdict.UNDETECTABLE, None, n, 0.0)
     if hands is None:
         visible = footprint

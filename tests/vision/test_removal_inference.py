@@ -61,6 +61,17 @@ def test_small_footprints_are_undetectable() -> None:
     assert observe_part(diff, np.zeros((H, W), bool), None).verdict is Verdict.OFFSCREEN
 
 
+def test_a_rim_of_few_pixels_in_a_large_box_is_undetectable() -> None:
+    """A hub's rim around its tyre: a 40x40 box, but only its outline's pixels. Under
+    min_judged_fill of 25x25 (125 pixels) it is not judged; a thicker ring is (a sliver)."""
+    diff = np.full((H, W), -0.5)
+    box = _rect(10, 50, 10, 50)
+    rim = box & ~_rect(11, 49, 11, 49)  # 156 pixels
+    thin = rim & (np.add.outer(np.arange(H), np.arange(W)) % 2 == 0)  # every other: 78
+    assert observe_part(diff, thin, None).verdict is Verdict.UNDETECTABLE
+    assert observe_part(diff, rim, None).verdict is Verdict.BELOW
+
+
 def test_histograms_update_only_above_t_track() -> None:
     fp = _rect(20, 80, 30, 100)
     s = RemovalSettings()

@@ -72,9 +72,9 @@ class BackwardPass:
         """After the pass: a part still there whose own evidence fell next to a hand (a
         steering column too thin to judge, its colours gone from its seat long before the
         first frame) left at that fall, as a detected part judged late would be placed
-        (_remove), also one seen before a large part's removal restarted its clock
-        (restart_levels: a chassis lifted away last); the others were placed before the
-        video began (PassState.recovered)."""
+        (_remove), also one whose fall came before a large part's removal (restart_levels
+        keeps its evidence); the others were placed before the video began
+        (PassState.recovered)."""
         st = self.st
         if not self.s.fall_timing:
             return
@@ -288,12 +288,7 @@ class BackwardPass:
         if (1.0 - share) * n_px >= 4 and ex.colours.learned[ex.index[pid]] and not f.lost:
             # a clock for inferred and late-judged parts (fall_time.py), read once its
             # colours are known (before, P(O_k) is 0 whatever is there)
-            ev = st.evidence.setdefault(pid, [])
-            ev.append((f.i, p_o))
-            if len(st.early[pid]) < s.reference_frames:
-                st.early[pid].append(p_o)
-            if len(ev) > 4000:  # bounded: its early level and the last ~2 minutes
-                del ev[50:1050]
+            st.add_evidence(pid, f.i, p_o, round((1.0 - share) * n_px), s.reference_frames)
         f.why[pid] = f"{p_o:+.2f} px{n_px} hand{share:.2f}" if ex.trace is not None else ""
         if not big:
             st.undetectable.add(pid)
@@ -423,6 +418,10 @@ class BackwardPass:
                 ps = f.stats.get(ex.index[p])
                 # once a hand has been on it, the few values from before are its level
                 frames = s.grasp_reference_frames if p in st.grasped else s.reference_frames
+                if ps is not None and \
+                        st.learns_nothing(p, ps[4], s.reference_frames, s.learn_share,
+                                          ex.judged_px):
+                    continue
                 if ps is None or may_learn(ps[4], st.reference[p] or st.early[p],
                                            t_track=rs.t_track, share=s.learn_share,
                                            frames=frames):
@@ -520,7 +519,7 @@ class BackwardPass:
         st.events.append((pid, at, inferred))
         if s.fall_timing:
             for q in gone:
-                fell = st.clear_fall_of_part(q, before=False)
+                fell = st.clear_fall_of_part(q)
                 if fell is not None:
                     st.fall_of[q] = fell
             # one without a fall goes with its step-mates inferred with it that have one (a
@@ -542,4 +541,4 @@ class BackwardPass:
             ex.tracker.init_histograms(f.img, ex.masks(rest_model, st.pose, ex.k), f.hands)
             # parts it hid (seats under a shell) were judged on the few pixels that showed
             # through, and the light on what is left changed (the shell's shadow is gone)
-            st.restart_levels(ex.colours.learned, ex.index)
+            st.restart_levels(ex.colours.learned, ex.index, ex.judged_px)

@@ -59,6 +59,8 @@ class PassState:
     seen_big: set[str] = field(default_factory=set)  # ever large enough to judge
     # -- evidence
     evidence: dict[str, list[tuple[int, float]]] = field(default_factory=dict)  # (frame, P)
+    # the visible pixels (stats resolution) each of those values was measured on
+    evidence_px: dict[str, list[int]] = field(default_factory=dict)
     # part -> (frame, P(O_k), removal level) of the frames it was judged
     history: dict[str, list[tuple[int, float, float]]] = field(default_factory=dict)
     # P(O_k) of a part's first judged frames: the level removal is measured against
@@ -101,8 +103,6 @@ class PassState:
     # a fall is clear where the evidence after it reads under this (fall_time.fell_clearly;
     # SequenceSettings.clear_below)
     clear_below: float = 0.0
-    # part still present -> the fall its evidence showed before restart_levels cleared it
-    fell_before: dict[str, int] = field(default_factory=dict)
 
     @classmethod
     def start(cls, ids: Sequence[str], pose: np.ndarray, footprint: np.ndarray,
@@ -296,20 +296,19 @@ class PassState:
                 else:
                     self.clear_in_view.discard(pid)
             self.evidence[pid] = []
+            self.evidence_px[pid] = []
         self.out_of_sight[pid] = 0
 
-    def clear_fall_of_part(self, pid: str, before: bool = True) -> int | None:
+    def clear_fall_of_part(self, pid: str) -> int | None:
         """fall_of_part where the evidence after it read under ``clear_below``
         (fall_time.fell_clearly): a fall that still reads more like the part (a front
-        bumper carried past a headlight) places nothing. Else, with ``before``, the clear
-        fall seen before a restart of its levels (restart_levels)."""
+        bumper carried past a headlight) places nothing."""
         fell = self.fall_of_part(pid)
-        if fell is not None:
-            clear = pid in self.clear_in_view if pid in self.fell_in_view else \
-                fell_clearly(self.evidence.get(pid, []), fell, self.clear_below)
-            if clear:
-                return fell
-        return self.fell_before.get(pid) if before else None
+        if fell is None:
+            return None
+        clear = pid in self.clear_in_view if pid in self.fell_in_view else \
+            fell_clearly(self.evidence.get(pid, []), fell, self.clear_below)
+        return fell if clear else None
 
     def fall_of_part(self, pid: str) -> int | None:
         """The first fall (fall_time.fall_frame) of ``pid``'s evidence since its clock last
@@ -318,22 +317,69 @@ class PassState:
             return self.fell_in_view[pid]
         return fall_frame(self.evidence.get(pid, []), touches=self.touches.get(pid, []))
 
-    def restart_levels(self, learned: np.ndarray, index: dict[str, int]) -> None:
+    def add_evidence(self, pid: str, frame: int, p_o: float, px: int, early_frames: int
+                     ) -> None:
+        """One more value of ``pid``'s fall clock: P(O_k) measured on ``px`` visible pixels;
+        its first ``early_frames`` values are its early level."""
+        ev = self.evidence.setdefault(pid, [])
+        ev_px = self.evidence_px.setdefault(pid, [])
+        ev.append((frame, p_o))
+        ev_px.append(px)
+        if len(self.early[pid]) < early_frames:
+            self.early[pid].append(p_o)
+        if len(ev) > 4000:  # bounded: its early level and the last ~2 minutes
+            del ev[50:1050]
+            del ev_px[50:1050]
+
+    def gone_by_own_fall(self, pid: str, min_px: float = 0.0, window: int = 9) -> bool:
+        """Whether ``pid``'s own evidence fell clearly next to a hand (clear_fall_of_part),
+        measured on at least ``min_px`` visible pixels (the median of the ``window`` values
+        from the fall), and Eq. 1 has not judged it there since: it has gone, only not
+        been found gone yet (a steering column too small to judge when it left, its seat
+        reading -0.8 on 60 pixels). A "fall" on a few pixels is noise: an axle under its
+        wheels (5 pixels), a bumper seen edge-on behind the other (17)."""
+        fell = self.clear_fall_of_part(pid)
+        if fell is None or self.judged_present(pid, -1, fell) > 0:
+            return False
+        frames = [f for f, _ in self.evidence.get(pid, [])]
+        px = self.evidence_px.get(pid, [])
+        at = next((j for j, f in enumerate(frames) if f <= fell), len(frames))
+        seen = px[at:at + window] if len(px) == len(frames) else []
+        return bool(seen) and float(np.median(seen)) >= min_px
+
+    def learns_nothing(self, pid: str, p_o: float, frames: int, share: float,
+                       min_px: float = 0.0) -> bool:
+        """Whether ``pid``'s colour model must not learn from this frame, where it reads
+        ``p_o``: it reads under ``share`` of its early level (its first ``frames`` values
+        with pixels) and it has gone by its own fall (gone_by_own_fall, on ``min_px``).
+        Its model would learn its seat and read "there" (+0.45 on the chassis), and it
+        would be found hundreds of frames late, or never: while its reference is collected
+        the gate of part_colours.may_learn is open, and a reference taken on the empty seat
+        (-0.7) opens it to nearly anything. The fall is looked for only where the part
+        reads unlike its early self (a cheap test first: most parts are where they were)."""
+        early = self.early.get(pid, [])
+        if len(early) < frames or p_o >= share * float(np.median(early)):
+            return False
+        return self.gone_by_own_fall(pid, min_px)
+
+    def restart_levels(self, learned: np.ndarray, index: dict[str, int],
+                       min_px: float = 0.0) -> None:
         """Every present part's colour model and reference level start again (after a large
         part has gone: the light on what is left changed, and what it hid was judged on the
-        few pixels that showed through)."""
+        few pixels that showed through) ... but for the parts gone by their own fall
+        (gone_by_own_fall, on ``min_px``), only not found gone yet (a steering column too
+        small to judge when it left). Started again, a model learns what is in the seat
+        now, and the part reads "there" until it is found hundreds of frames late (or
+        never); kept, its fall places it."""
         for q in self.present:
-            # the fall clock starts again too; a fall it had seen is kept for a part that
-            # is never seen leaving afterwards (BackwardPass.finish), where it was clear
-            fell = self.fall_of_part(q)
-            if fell is not None and \
-                    fell_clearly(self.evidence.get(q, []), fell, self.clear_below):
-                self.fell_before[q] = fell
+            if self.gone_by_own_fall(q, min_px):
+                continue
             self.fell_in_view.pop(q, None)
             learned[index[q]] = False
             self.reference[q] = []
             self.early[q] = []
             self.evidence[q] = []
+            self.evidence_px[q] = []
             self.colourless.discard(q)
             self.grasped.discard(q)
 

@@ -46,13 +46,16 @@ def test_a_fall_with_no_hand_near_it_is_no_removal() -> None:
     assert bp.st.present == {"column"} and len(bp.st.events) == 1
 
 
-def test_a_fall_seen_before_the_levels_restarted_still_places_the_leftover() -> None:
-    # the column's evidence fell at ~700; then the chassis, lifted away last, restarted
-    # every level (and the fall clock) before the column could be judged again
+def test_a_restart_keeps_a_clear_fall_and_places_the_leftover_at_it() -> None:
+    # the column's evidence fell clearly at ~700; then a large part's removal restarted
+    # every level: the column's colours and evidence are kept (started again, its model
+    # would learn its empty seat and read "there"), and its fall places it
     fell = [(f, 0.9 if f > 700 else -0.5) for f in range(999, 400, -1)]
     bp = _pass({"column": fell}, {"column": [702]})
-    bp.st.restart_levels(np.ones(1, bool), {"column": 0})
-    assert bp.st.evidence["column"] == []
+    bp.st.evidence_px["column"] = [60] * len(fell)  # measured on 60 pixels each
+    learned = np.ones(1, bool)
+    bp.st.restart_levels(learned, {"column": 0}, 31.25)
+    assert learned[0] and bp.st.evidence["column"] == fell
     bp.finish()
     assert abs(bp.st.late["column"] - 700) <= 5 and not bp.st.present
 
@@ -60,14 +63,16 @@ def test_a_fall_seen_before_the_levels_restarted_still_places_the_leftover() -> 
 def test_a_faint_fall_places_nothing_before_or_after_the_levels_restart() -> None:
     """A dark column over a dark chassis: its evidence goes from 0.6 to 0.2 beside a hand
     and stays there; its seat never reads like something else, so it is not placed at that
-    "fall" (it goes where the author's steps put it), before or after a restart."""
+    "fall" (it goes where the author's steps put it), before or after a restart, and a
+    restart starts its colours again."""
     faint = [(f, 0.6 if f > 700 else 0.2) for f in range(999, 400, -1)]
     bp = _pass({"column": faint}, {"column": [702]})
     assert bp.st.fall_of_part("column") is not None  # the drop is there ...
     bp.finish()
     assert bp.st.present == {"column"} and "column" not in bp.st.late  # ... but not clear
     bp = _pass({"column": faint}, {"column": [702]})
-    bp.st.restart_levels(np.ones(1, bool), {"column": 0})
-    assert "column" not in bp.st.fell_before
+    learned = np.ones(1, bool)
+    bp.st.restart_levels(learned, {"column": 0})
+    assert not learned[0] and bp.st.evidence["column"] == []
     bp.finish()
     assert bp.st.present == {"column"}

@@ -1,7 +1,7 @@
 """The whole extraction on synthetic videos with known truth (issues 7 and 8).
 
     .venv/bin/python benchmarks/extract.py [--car-dir DIR | --car-seeds 1 2 3 7] [--no-car]
-                                           [--seeds 11 12] [--keep DIR]
+                                           [--held-out 13 14] [--seeds 11 12] [--keep DIR]
 
 Per video (the four-part model of tests/pipeline at several seeds and difficulties, and the
 34-part toy car of assets/; the tests use seed 5, so the seeds reported here were never
@@ -18,6 +18,11 @@ Baseline measured in the same run: decoding the video alone (frames per second o
 FrameStore), so the throughputs are also printed as a ratio to plain decoding.
 Goals: every step right on the car, >= 95 % of steps over the suite, IoU >= 0.9,
 tracking >= 30 fps at 640x360, labels >= 60 fps, total faster than real time.
+
+Seeds whose failures were looked into stop being a fair measure of what the extractor does
+on videos it has never seen. ``--held-out`` car seeds are reported on their own line after
+the suite's (the notes of each session say which seeds were diagnosed on): the figure that
+says how the extractor generalises.
 
 Every stage is also printed as a multiple of the video's duration (``stages_over_duration``:
 a stage over 1.0 alone keeps the whole run slower than real time), and after the suite a table
@@ -323,6 +328,8 @@ def main() -> int:
                     help="several car videos, e.g. 1 2 3 7 (--car-seed's one by default); "
                          "seed 1 is the bundled sample's, the others were never tuned on "
                          "unless the notes say so")
+    ap.add_argument("--held-out", type=int, nargs="*", default=[],
+                    help="car seeds never diagnosed on, reported on their own line")
     ap.add_argument("--no-car", action="store_true")
     ap.add_argument("--keep", type=Path, help="keep videos and packages here")
     ap.add_argument("--breakdown", action="store_true",
@@ -344,6 +351,8 @@ def main() -> int:
     car_dirs = [] if args.no_car else (
         [args.car_dir] if args.car_dir else
         [root / f"car-follow-{s}" for s in (args.car_seeds or [args.car_seed])])
+    held_out = [] if args.no_car else [root / f"car-follow-{s}" for s in args.held_out]
+    car_dirs += [d for d in held_out if d not in car_dirs]
     for d in car_dirs:
         if not (d / "truth.json").is_file():
             # filmed like the bundled sample: in the author's order (parts.json), so the
@@ -367,15 +376,24 @@ def main() -> int:
             print("  bake: " + json.dumps(bake_vs_reference(model_path, d)), flush=True)
         if not r["exact"]:
             print(f"  got  {r['got']}\n  want {r['want']}", flush=True)
+    held = {f"car-{d.name}" for d in held_out}
+    _summary("suite", [r for r in results if r["video"] not in held])
+    _summary("held-out", [r for r in results if r["video"] in held])
+    _stage_table(results)
+    return 0
+
+
+def _summary(title: str, results: list[dict[str, object]]) -> None:
+    """One line: the share of steps in the right position over ``results``' videos."""
+    if not results:
+        return
     sizes = [len(r["want"]) for r in results]  # type: ignore[arg-type]
     steps = sum(sizes)
     accs = [float(r["step_accuracy"]) for r in results]  # type: ignore[arg-type]
     right = float(np.dot(accs, sizes))
-    print(f"suite: {right / max(steps, 1):.1%} of {steps} steps in the right position; "
+    print(f"{title}: {right / max(steps, 1):.1%} of {steps} steps in the right position; "
           f"{sum(bool(r['exact']) for r in results)}/{len(results)} videos exact; "
           f"median Kendall tau {np.median([r['kendall_tau'] for r in results]):.3f}")
-    _stage_table(results)
-    return 0
 
 
 def _stage_table(results: list[dict[str, object]]) -> None:

@@ -334,10 +334,11 @@ class PassState:
     def gone_by_own_fall(self, pid: str, min_px: float = 0.0, window: int = 9) -> bool:
         """Whether ``pid``'s own evidence fell clearly next to a hand (clear_fall_of_part),
         measured on at least ``min_px`` visible pixels (the median of the ``window`` values
-        from the fall), and Eq. 1 has not judged it there since: it has gone, only not
-        been found gone yet (a steering column too small to judge when it left, its seat
-        reading -0.8 on 60 pixels). A "fall" on a few pixels is noise: an axle under its
-        wheels (5 pixels), a bumper seen edge-on behind the other (17)."""
+        from the fall; for a fall seen before the part went out of sight, of the first
+        values since it came back), and Eq. 1 has not judged it there since: it has gone,
+        only not been found gone yet (a steering column too small to judge when it left,
+        its seat reading -0.8 on 60 pixels). A "fall" on a few pixels is noise: an axle
+        under its wheels (5 pixels), a bumper seen edge-on behind the other (17)."""
         fell = self.clear_fall_of_part(pid)
         if fell is None or self.judged_present(pid, -1, fell) > 0:
             return False

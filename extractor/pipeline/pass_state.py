@@ -100,6 +100,7 @@ class PassState:
     # part -> the fall its evidence showed in an earlier stretch of sight (note_sight)
     fell_in_view: dict[str, int] = field(default_factory=dict)
     clear_in_view: set[str] = field(default_factory=set)  # ... those that were clear
+    fell_in_view_px: dict[str, float] = field(default_factory=dict)  # ... on these pixels
     # a fall is clear where the evidence after it reads under this (fall_time.fell_clearly;
     # SequenceSettings.clear_below)
     clear_below: float = 0.0
@@ -291,6 +292,7 @@ class PassState:
             fell = self.fall_of_part(pid)
             if fell is not None:
                 self.fell_in_view[pid] = fell
+                self.fell_in_view_px[pid] = self._fall_px(pid, fell)
                 if fell_clearly(self.evidence[pid], fell, self.clear_below):
                     self.clear_in_view.add(pid)
                 else:
@@ -331,22 +333,30 @@ class PassState:
             del ev[50:1050]
             del ev_px[50:1050]
 
-    def gone_by_own_fall(self, pid: str, min_px: float = 0.0, window: int = 9) -> bool:
+    def gone_by_own_fall(self, pid: str, min_px: float = 0.0) -> bool:
         """Whether ``pid``'s own evidence fell clearly next to a hand (clear_fall_of_part),
-        measured on at least ``min_px`` visible pixels (the median of the ``window`` values
-        from the fall; for a fall seen before the part went out of sight, of the first
-        values since it came back), and Eq. 1 has not judged it there since: it has gone,
-        only not been found gone yet (a steering column too small to judge when it left,
-        its seat reading -0.8 on 60 pixels). A "fall" on a few pixels is noise: an axle
-        under its wheels (5 pixels), a bumper seen edge-on behind the other (17)."""
+        measured on at least ``min_px`` visible pixels (_fall_px), and Eq. 1 has not judged
+        it there since: it has gone, only not been found gone yet (a steering column too
+        small to judge when it left, its seat reading -0.8 on 60 pixels). A "fall" on a
+        few pixels is noise: an axle under its wheels (5 pixels), a bumper seen edge-on
+        behind the other (17), an axle hidden by the seat lifted over it (16 to 1)."""
         fell = self.clear_fall_of_part(pid)
         if fell is None or self.judged_present(pid, -1, fell) > 0:
             return False
+        px = self.fell_in_view_px.get(pid, 0.0) if pid in self.fell_in_view else \
+            self._fall_px(pid, fell)
+        return px >= min_px
+
+    def _fall_px(self, pid: str, fell: int, window: int = 9) -> float:
+        """The median of the visible pixels of the ``window`` values of ``pid``'s current
+        fall clock from frame ``fell`` on (0 where there are none)."""
         frames = [f for f, _ in self.evidence.get(pid, [])]
         px = self.evidence_px.get(pid, [])
+        if len(px) != len(frames):
+            return 0.0
         at = next((j for j, f in enumerate(frames) if f <= fell), len(frames))
-        seen = px[at:at + window] if len(px) == len(frames) else []
-        return bool(seen) and float(np.median(seen)) >= min_px
+        seen = px[at:at + window]
+        return float(np.median(seen)) if seen else 0.0
 
     def learns_nothing(self, pid: str, p_o: float, frames: int, share: float,
                        min_px: float = 0.0) -> bool:
@@ -376,6 +386,7 @@ class PassState:
             if self.gone_by_own_fall(q, min_px):
                 continue
             self.fell_in_view.pop(q, None)
+            self.fell_in_view_px.pop(q, None)
             learned[index[q]] = False
             self.reference[q] = []
             self.early[q] = []

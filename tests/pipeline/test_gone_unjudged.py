@@ -69,3 +69,17 @@ def test_a_restart_keeps_the_colours_of_a_part_gone_by_its_fall() -> None:
     learned = np.ones(1, bool)
     st.restart_levels(learned, {"column": 0}, MIN_PX)
     assert learned[0] and st.evidence["column"] == CLEAR
+
+
+def test_a_fall_before_a_gap_in_sight_is_judged_on_its_own_pixels() -> None:
+    """An axle hidden by the seat lifted over it: its last pixels (10) read -1, it is out
+    of sight for a while, and comes back on 80 pixels. The fall was seen on 10: noise."""
+    for fall_px, expect in ((10, False), (60, True)):
+        st = _state(CLEAR[:320], [702], px=fall_px)  # the clock down to frame 680
+        for _ in range(40):
+            st.note_sight("column", 0, 30)  # out of sight
+        st.note_sight("column", 80, 30)  # back, on 80 pixels: the clock restarts
+        assert st.fell_in_view["column"] <= 705 and st.evidence["column"] == []
+        for f in range(640, 600, -1):
+            st.add_evidence("column", f, -0.5, 80, FRAMES)
+        assert st.gone_by_own_fall("column", MIN_PX) is expect

@@ -500,7 +500,8 @@ class BackwardPass:
             # before it (car seed 5: a grille turned edge-on by the camera)
             if fell is not None and fell > at + s.late_fall_frames and \
                     st.judged_present(pid, at, fell) < s.late_present_frames and \
-                    not judged_there_at(st.history.get(pid, []), fell):
+                    (not judged_there_at(st.history.get(pid, []), fell)
+                     or st.clear_fall_of_part(pid) is not None):
                 st.late[pid] = fell
         inferred = infer_hidden_removals(
             pid, st.present, ex.blockers, st.overlap,

@@ -39,6 +39,17 @@ def _no_pixels() -> np.ndarray:
     return np.zeros((0, 0), np.int16)
 
 
+@dataclass(frozen=True)
+class EarlierFall:
+    """A fall of a part's evidence that an earlier stretch of sight showed (note_sight):
+    its frame, whether it was clear (fall_time.fell_clearly) and the visible pixels it was
+    seen on (PassState._fall_px); the clock it was found on has started again since."""
+
+    frame: int
+    clear: bool
+    px: float
+
+
 @dataclass
 class PassState:
     """What the backward pass carries from one frame to the next."""
@@ -98,9 +109,7 @@ class PassState:
     # frames in a row each part has been out of sight (no footprint, or under 4 px)
     out_of_sight: dict[str, int] = field(default_factory=dict)
     # part -> the fall its evidence showed in an earlier stretch of sight (note_sight)
-    fell_in_view: dict[str, int] = field(default_factory=dict)
-    clear_in_view: set[str] = field(default_factory=set)  # ... those that were clear
-    fell_in_view_px: dict[str, float] = field(default_factory=dict)  # ... on these pixels
+    fell_in_view: dict[str, EarlierFall] = field(default_factory=dict)
     # a fall is clear where the evidence after it reads under this (fall_time.fell_clearly;
     # SequenceSettings.clear_below)
     clear_below: float = 0.0
@@ -291,12 +300,11 @@ class PassState:
         if self.out_of_sight.get(pid, 0) >= gap_frames and self.evidence.get(pid):
             fell = self.fall_of_part(pid)
             if fell is not None:
-                self.fell_in_view[pid] = fell
-                self.fell_in_view_px[pid] = self._fall_px(pid, fell)
-                if fell_clearly(self.evidence[pid], fell, self.clear_below):
-                    self.clear_in_view.add(pid)
-                else:
-                    self.clear_in_view.discard(pid)
+                # ... on the pixels of the stretch that showed it (not those after a gap)
+                earlier = self.fell_in_view.get(pid)
+                px = earlier.px if earlier is not None else self._fall_px(pid, fell)
+                self.fell_in_view[pid] = EarlierFall(
+                    fell, fell_clearly(self.evidence[pid], fell, self.clear_below), px)
             self.evidence[pid] = []
             self.evidence_px[pid] = []
         self.out_of_sight[pid] = 0
@@ -305,18 +313,20 @@ class PassState:
         """fall_of_part where the evidence after it read under ``clear_below``
         (fall_time.fell_clearly): a fall that still reads more like the part (a front
         bumper carried past a headlight) places nothing."""
+        earlier = self.fell_in_view.get(pid)
+        if earlier is not None:
+            return earlier.frame if earlier.clear else None
         fell = self.fall_of_part(pid)
         if fell is None:
             return None
-        clear = pid in self.clear_in_view if pid in self.fell_in_view else \
-            fell_clearly(self.evidence.get(pid, []), fell, self.clear_below)
-        return fell if clear else None
+        return fell if fell_clearly(self.evidence.get(pid, []), fell, self.clear_below) \
+            else None
 
     def fall_of_part(self, pid: str) -> int | None:
         """The first fall (fall_time.fall_frame) of ``pid``'s evidence since its clock last
         restarted: one an earlier stretch of sight showed, else the current stretch's."""
         if pid in self.fell_in_view:
-            return self.fell_in_view[pid]
+            return self.fell_in_view[pid].frame
         return fall_frame(self.evidence.get(pid, []), touches=self.touches.get(pid, []))
 
     def add_evidence(self, pid: str, frame: int, p_o: float, px: int, early_frames: int
@@ -343,18 +353,18 @@ class PassState:
         fell = self.clear_fall_of_part(pid)
         if fell is None or self.judged_present(pid, -1, fell) > 0:
             return False
-        px = self.fell_in_view_px.get(pid, 0.0) if pid in self.fell_in_view else \
-            self._fall_px(pid, fell)
+        earlier = self.fell_in_view.get(pid)
+        px = earlier.px if earlier is not None else self._fall_px(pid, fell)
         return px >= min_px
 
     def _fall_px(self, pid: str, fell: int, window: int = 9) -> float:
         """The median of the visible pixels of the ``window`` values of ``pid``'s current
         fall clock from frame ``fell`` on (0 where there are none)."""
-        frames = [f for f, _ in self.evidence.get(pid, [])]
+        ev = self.evidence.get(pid, [])
         px = self.evidence_px.get(pid, [])
-        if len(px) != len(frames):
+        if len(px) != len(ev):
             return 0.0
-        at = next((j for j, f in enumerate(frames) if f <= fell), len(frames))
+        at = next((j for j, (f, _) in enumerate(ev) if f <= fell), len(ev))
         seen = px[at:at + window]
         return float(np.median(seen)) if seen else 0.0
 
@@ -386,7 +396,6 @@ class PassState:
             if self.gone_by_own_fall(q, min_px):
                 continue
             self.fell_in_view.pop(q, None)
-            self.fell_in_view_px.pop(q, None)
             learned[index[q]] = False
             self.reference[q] = []
             self.early[q] = []

@@ -79,7 +79,7 @@ def test_a_fall_before_a_gap_in_sight_is_judged_on_its_own_pixels() -> None:
         for _ in range(40):
             st.note_sight("column", 0, 30)  # out of sight
         st.note_sight("column", 80, 30)  # back, on 80 pixels: the clock restarts
-        assert st.fell_in_view["column"] <= 705 and st.evidence["column"] == []
+        assert st.fell_in_view["column"].frame <= 705 and st.evidence["column"] == []
         for f in range(640, 600, -1):
             st.add_evidence("column", f, -0.5, 80, FRAMES)
         assert st.gone_by_own_fall("column", MIN_PX) is expect

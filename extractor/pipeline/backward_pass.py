@@ -526,10 +526,16 @@ class BackwardPass:
             # one without a fall goes with its step-mates inferred with it that have one (a
             # pair of lights leaves together), unless its evidence says it was still there
             own = {q: st.fall_of[q] for q in gone if q in st.fall_of}
+            # ... or that were seen leaving earlier (the first of a pair of taillights; not
+            # the part that inferred it: it goes with that one anyway)
+            seen = {m: st.gone_since.get(m, at_m) for m, at_m, _ in st.events[:-1]}
             for q in sorted(gone - own.keys()):
-                falls = [own[m] for m in ex.step_of.get(q, frozenset()) if m in own]
+                step = ex.step_of.get(q, frozenset())
+                falls = [own[m] for m in step if m in own] + \
+                    [seen[m] for m in step if m in seen]
                 fell = mate_fall(st.evidence.get(q, []), falls,
-                                 present_share=s.colour_veto_share) if falls else None
+                                 present_share=s.colour_veto_share,
+                                 follow_frames=s.mates_frames) if falls else None
                 if fell is not None:
                     st.fall_of[q] = fell
         st.forget_removed(pid, gone)

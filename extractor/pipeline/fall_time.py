@@ -8,10 +8,12 @@ taillights go first, then the grille, then the headlights. A small part's Eq. 1 
 for a verdict, but the frame its median falls to half of its early level is a usable
 clock; an inferred part with such a fall is placed at it among the detected removals (never
 after the removal that forced the inference), one without (a screw never seen) stays with
-the removal that inferred it ... unless a step-mate inferred with it has a fall (one of a
-pair of taillights whose seat shows colours half like its own, so its evidence only halves
-when it goes): the parts of one step leave together, and it takes its mate's fall where its
-own evidence does not say it was still there after it (mate_fall).
+the removal that inferred it ... unless a step-mate inferred with it has a fall, or was
+seen leaving before it (one of a pair of taillights whose seat shows colours half like its
+own, so its evidence only halves when it goes): the parts of one step leave together, and
+it takes its mate's fall where its own evidence does not say it was still there after it,
+or the frame soon after from which its evidence stayed under three quarters of its early
+level, where it followed its mate (mate_fall).
 """
 
 from __future__ import annotations
@@ -113,21 +115,36 @@ def fell_clearly(series: Sequence[tuple[int, float]], fall: int, below: float = 
 
 def mate_fall(series: Sequence[tuple[int, float]], mate_falls: Sequence[int],
               early_n: int = 15, min_level: float = 0.3, present_share: float = 0.75,
-              hold_frames: int = 60) -> int | None:
+              hold_frames: int = 60, follow_frames: int = 0, window: int = 9,
+              stay_share: float = 0.8) -> int | None:
     """For an inferred part without a fall of its own: the first (in reading order) of its
     step-mates' falls ``mate_falls`` after which its own evidence does not clearly say it
     was still there, i.e. the median of its next ``hold_frames`` values is under
     ``present_share`` of its early level (the median of its first ``early_n`` values).
     Evidence that says nothing (no values after the fall, never seen, an early level under
-    ``min_level``) does not hold it back. None: no mate fell, or it was there after each."""
+    ``min_level``) does not hold it back.
+
+    With ``follow_frames``: where it was still there after a mate's fall, the frame within
+    ``follow_frames`` after it from which its evidence stays under that share (the median
+    of the next ``window`` values, and ``stay_share`` of the next ``hold_frames``, at least
+    twice ``window`` of them): it followed its mate (the second of a pair of taillights,
+    taken 35 frames after the first, its seat half like its own colours: 0.95, then 0.6).
+    None: no mate fell, or it was there after each, and for ``follow_frames`` after."""
     vals = np.array([v for _, v in series], np.float64)
     frames = np.array([f for f, _ in series], np.int64)
     early = float(np.median(vals[:early_n])) if vals.size >= early_n else 0.0
+    level = present_share * early
     for fall in sorted(set(mate_falls), reverse=True):  # frames are read backwards
         after = vals[frames < fall][:hold_frames]
-        if early < min_level or after.size == 0 or \
-                float(np.median(after)) < present_share * early:
+        if early < min_level or after.size == 0 or float(np.median(after)) < level:
             return fall
+        if follow_frames <= 0:
+            continue
+        for k in np.flatnonzero((frames < fall) & (frames >= fall - follow_frames)):
+            rest = vals[k:k + hold_frames]
+            if rest.size >= 2 * window and float(np.median(rest[:window])) < level and \
+                    float(np.mean(rest < level)) >= stay_share:
+                return int(frames[k])
     return None
 
 

@@ -147,6 +147,21 @@ def test_a_part_without_a_fall_takes_its_mates_unless_its_evidence_says_it_was_t
     assert mate_fall(_series([(100, 0.1)]), [955]) == 955
 
 
+def test_a_part_that_followed_its_mate_takes_the_frame_it_followed() -> None:
+    # car seed 16's left taillight: 0.95 until a hand took it 35 frames after its mate
+    # (seen leaving at 965), then 0.6 on a seat half like its colours until out of sight
+    s = _series([(70, 0.95), (55, 0.6)], noise=0.05)
+    assert fall_frame(s, touches=list(range(935, 925, -1))) is None  # no fall of its own
+    assert mate_fall(s, [965]) is None  # still there after its mate's
+    fell = mate_fall(s, [965], follow_frames=90)
+    assert fell is not None and abs(fell - 930) <= 4
+    # ... only within follow_frames of the mate, and only where it stays down
+    assert mate_fall(s, [965], follow_frames=20) is None
+    back = _series([(70, 0.95), (15, 0.6), (40, 0.95)], noise=0.05)  # a hand's shadow
+    assert mate_fall(back, [965], follow_frames=90) is None
+    assert mate_fall(_series([(125, 0.95)], noise=0.05), [965], follow_frames=90) is None
+
+
 def test_a_pair_timed_by_one_fall_is_placed_together_and_stays_one_step() -> None:
     from extractor.pipeline.recovered import assemble_steps, merge_by_plan
 

@@ -461,9 +461,13 @@ class BackwardPass:
         st.count_beaten(f.i, f.cands, f.hyp_confs, s.hypothesis_evidence, covered)
         gone_by_outline = st.gone_by_outline(s.hypothesis_wins, rs.frames_below)
         # the removal that began first (in reading order), the largest of those, is the
-        # cause of the others found in the same frame, if any
+        # cause of the others found in the same frame, if any. Began: since when the part
+        # has looked gone (below_since), the frames its count could not use included (a
+        # front bumper read gone with a hand near it for four frames, and the thin grille
+        # its missing outline dragged the pose off only then began to count)
         found = sorted(st.detector.update(f.i, f.observations),
-                       key=lambda pa: (-pa[1], -f.observations[pa[0]].footprint_px))
+                       key=lambda pa: (-below_since(st.history.get(pa[0], []), pa[1]),
+                                       -f.observations[pa[0]].footprint_px))
         for pid, at in found[1:]:
             # its frames below were measured at poses fitted to a model that still held
             # the first (a front bumper carried off drags the pose, and the thin grille's

@@ -16,9 +16,13 @@ from extractor.vision.removal import PartObservation, Verdict
 from tests.pipeline.stand_in_pass import stand_in_pass
 
 
-def _run(frames: list[dict[str, tuple[Verdict, int]]]) -> list[tuple[str, int, int]]:
-    """Frames 100, 99, ...: each part's verdict and footprint; (part, at, frame removed)."""
+def _run(frames: list[dict[str, tuple[Verdict, int]]],
+         history: dict[str, list[tuple[int, float, float]]] | None = None
+         ) -> list[tuple[str, int, int]]:
+    """Frames 100, 99, ...: each part's verdict and footprint; (part, at, frame removed).
+    ``history``: the judged frames before (frame, P(O_k), level), counted or not."""
     bp = stand_in_pass(["bumper", "grille", "chassis"], 0.9)
+    bp.st.history.update(history or {})
     removed: list[tuple[str, int, int]] = []
 
     def remove(f: FrameState, pid: str, at: int) -> None:
@@ -54,3 +58,18 @@ def test_the_one_that_began_first_goes_first_whatever_its_size() -> None:
     frames = [{"grille": (Verdict.BELOW, 200)}, {"bumper": (Verdict.BELOW, 900)}]
     frames += [{"bumper": (Verdict.BELOW, 900), "grille": (Verdict.BELOW, 200)}] * 4
     assert _run(frames) == [("grille", 100, 95)]
+
+
+def test_began_is_since_it_looked_gone_uncounted_frames_included() -> None:
+    # car seed 17: the front bumper read gone with a hand near it (uncounted, in its
+    # history) from 104 on; the grille, whose pose its missing outline dragged off, began
+    # to count at 100 and the bumper at 99: both reach five frames at 95, the bumper began
+    # first
+    frames = [{"grille": (Verdict.BELOW, 200)}, {"bumper": (Verdict.BELOW, 900)}]
+    frames += [{"bumper": (Verdict.BELOW, 900), "grille": (Verdict.BELOW, 200)}] * 4
+    near = {"bumper": [(f, -0.5, 0.15) for f in range(104, 99, -1)]}
+    grille_back = {"grille": (Verdict.PRESENT, 200)}
+    assert _run(frames + [grille_back] * 10, near) == [("bumper", 99, 95)]
+    # a frame it was judged there since ends that run: then the grille began first
+    there = {"bumper": [*near["bumper"][:-1], (100, 0.8, 0.15)]}
+    assert _run(frames, there) == [("grille", 100, 95)]

@@ -532,7 +532,7 @@ class BackwardPass:
             own = {q: st.fall_of[q] for q in gone if q in st.fall_of}
             # ... or that were seen leaving earlier (the first of a pair of taillights; not
             # the part that inferred it: it goes with that one anyway)
-            seen = {m: st.gone_since.get(m, at_m) for m, at_m, _ in st.events[:-1]}
+            seen = {m: st.gone_since.get(m, at_m) for m, at_m, _ in st.events if m != pid}
             for q in sorted(gone - own.keys()):
                 step = ex.step_of.get(q, frozenset())
                 falls = [own[m] for m in step if m in own] + \

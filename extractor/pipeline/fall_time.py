@@ -62,11 +62,18 @@ def fall_frame(series: Sequence[tuple[int, float]], early_n: int = 15, window: i
             continue
         k = int(np.searchsorted(touched, frame))
         near = [touched[q] for q in (k - 1, k) if 0 <= q < touched.size]
-        after = vals[at:at + hold_frames]
         if near and min(abs(int(t) - frame) for t in near) <= touch_frames and \
-                after.size >= 2 * window and float(np.mean(after < level)) >= stay_share:
+                _holds_under(vals, at, level, window, hold_frames, stay_share):
             return frame
     return None
+
+
+def _holds_under(vals: np.ndarray, at: int, level: float, window: int, hold_frames: int,
+                 stay_share: float) -> bool:
+    """Whether ``stay_share`` of the up to ``hold_frames`` values from index ``at`` on read
+    under ``level``, with at least twice ``window`` of them to say so."""
+    after = vals[at:at + hold_frames]
+    return after.size >= 2 * window and float(np.mean(after < level)) >= stay_share
 
 
 def judged_there_at(history: Sequence[tuple[int, float, float]], fall: int,
@@ -141,9 +148,8 @@ def mate_fall(series: Sequence[tuple[int, float]], mate_falls: Sequence[int],
         if follow_frames <= 0:
             continue
         for k in np.flatnonzero((frames < fall) & (frames >= fall - follow_frames)):
-            rest = vals[k:k + hold_frames]
-            if rest.size >= 2 * window and float(np.median(rest[:window])) < level and \
-                    float(np.mean(rest < level)) >= stay_share:
+            if _holds_under(vals, int(k), level, window, hold_frames, stay_share) and \
+                    float(np.median(vals[k:k + window])) < level:
                 return int(frames[k])
     return None
 

@@ -301,10 +301,9 @@ class PassState:
             fell = self.fall_of_part(pid)
             if fell is not None:
                 # ... on the pixels of the stretch that showed it (not those after a gap)
-                earlier = self.fell_in_view.get(pid)
-                px = earlier.px if earlier is not None else self._fall_px(pid, fell)
                 self.fell_in_view[pid] = EarlierFall(
-                    fell, fell_clearly(self.evidence[pid], fell, self.clear_below), px)
+                    fell, fell_clearly(self.evidence[pid], fell, self.clear_below),
+                    self._fall_px(pid, fell))
             self.evidence[pid] = []
             self.evidence_px[pid] = []
         self.out_of_sight[pid] = 0
@@ -353,13 +352,16 @@ class PassState:
         fell = self.clear_fall_of_part(pid)
         if fell is None or self.judged_present(pid, -1, fell) > 0:
             return False
-        earlier = self.fell_in_view.get(pid)
-        px = earlier.px if earlier is not None else self._fall_px(pid, fell)
-        return px >= min_px
+        return self._fall_px(pid, fell) >= min_px
 
     def _fall_px(self, pid: str, fell: int, window: int = 9) -> float:
-        """The median of the visible pixels of the ``window`` values of ``pid``'s current
-        fall clock from frame ``fell`` on (0 where there are none)."""
+        """The visible pixels ``pid``'s fall at frame ``fell`` was seen on: those kept with
+        a fall an earlier stretch of sight showed (fell_in_view), else the median of the
+        pixels of the ``window`` values of its current clock from ``fell`` on (0 where
+        there are none)."""
+        earlier = self.fell_in_view.get(pid)
+        if earlier is not None:
+            return earlier.px
         ev = self.evidence.get(pid, [])
         px = self.evidence_px.get(pid, [])
         if len(px) != len(ev):

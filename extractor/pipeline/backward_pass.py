@@ -163,7 +163,7 @@ class BackwardPass:
                 st.held_parts = {q for q, sh in st.touched_share.items()
                                  if sh >= s.handled_share_hold} or \
                     {max(st.touched_share, key=st.touched_share.__getitem__)}
-            if held > f.conf + s.hold_margin or holding:
+            if st.takes_held_pose(held, f.conf, holding, s.hold_margin):
                 st.pose, f.conf = f.prev, held
                 f.winner = None
         st.hold_run = st.hold_run + 1 if holding else 0
@@ -285,9 +285,13 @@ class BackwardPass:
         # ... not at a pose that does not explain the frame (f.lost): the footprint is not
         # where the part is, and a thin part's falls there (an axle missed by its width
         # while a held pose drifts from the moving camera) is no clock
-        if (1.0 - share) * n_px >= 4 and ex.colours.learned[ex.index[pid]] and not f.lost:
+        if (1.0 - share) * n_px >= 4 and ex.colours.trained[ex.index[pid]] and not f.lost:
             # a clock for inferred and late-judged parts (fall_time.py), read once its
-            # colours are known (before, P(O_k) is 0 whatever is there)
+            # colours are known (before, P(O_k) is 0 whatever is there) ... and on the
+            # colours it knew while a restart of the levels waits for a confident frame to
+            # learn them afresh: the steering wheel taken in the unsure frames after the
+            # shell had gone read 0.7, then -0.7 on its old model, and nothing recorded it
+            # (once learned afresh, from its seat, it read "there")
             st.add_evidence(pid, f.i, p_o, round((1.0 - share) * n_px), s.reference_frames)
         f.why[pid] = f"{p_o:+.2f} px{n_px} hand{share:.2f}" if ex.trace is not None else ""
         if not big:
@@ -426,6 +430,8 @@ class BackwardPass:
                                            t_track=rs.t_track, share=s.learn_share,
                                            frames=frames):
                     learn.append(ex.index[p])
+                    if ps is not None and 0 < len(st.reference[p]) < s.reference_frames:
+                        st.learned_for_reference.add(p)  # from a frame of its reference
             ex.colours.update(f.bins, f.part_index, ex._region(f.part_index),
                               np.array(learn, int), f.small_hands)
 
@@ -494,6 +500,10 @@ class BackwardPass:
             # seen leaving long after its own evidence fell (too small to judge until the
             # camera turned): it left at the fall, once it could
             fell = st.fall_of_part(pid)
+            if fell is not None and st.fall_px(pid, fell) < ex.judged_px:
+                # a "fall" on a few pixels is noise (gone_by_own_fall): car seed 2's front
+                # axle, 4 pixels of it beside a seat, "fell" 1100 frames before it left
+                fell = None
             bound = free_from(pid, st.events, ex.blockers, hidden)
             if fell is not None and bound is not None:
                 fell = min(fell, bound)

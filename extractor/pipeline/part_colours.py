@@ -46,6 +46,9 @@ class PartColourModels:
         self.fg = np.full((n_parts, self.n_bins), 1.0 / self.n_bins)
         self.bg = np.full((n_parts, self.n_bins), 1.0 / self.n_bins)
         self.learned = np.zeros(n_parts, bool)
+        # ever learned: a model a restart of the levels unlearned (learned False, to be
+        # learned afresh) still reads what it knew until then
+        self.trained = np.zeros(n_parts, bool)
         self._p_fg = np.full((n_parts, self.n_bins), 0.5, np.float32)
 
     def update(self, bins: np.ndarray, part_index: np.ndarray, region: np.ndarray,
@@ -103,6 +106,7 @@ class PartColourModels:
         f /= g
         self._p_fg[parts] = f
         self.learned[parts] = True
+        self.trained[parts] = True
 
     def pf_minus_pb(self, part: int, bins: np.ndarray) -> np.ndarray:
         """P_f - P_b = 2 P_f - 1 for the given pixel bins (any shape)."""

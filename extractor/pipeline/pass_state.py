@@ -43,7 +43,7 @@ def _no_pixels() -> np.ndarray:
 class EarlierFall:
     """A fall of a part's evidence that an earlier stretch of sight showed (note_sight):
     its frame, whether it was clear (fall_time.fell_clearly) and the visible pixels it was
-    seen on (PassState._fall_px); the clock it was found on has started again since."""
+    seen on (PassState.fall_px); the clock it was found on has started again since."""
 
     frame: int
     clear: bool
@@ -76,6 +76,8 @@ class PassState:
     history: dict[str, list[tuple[int, float, float]]] = field(default_factory=dict)
     # P(O_k) of a part's first judged frames: the level removal is measured against
     reference: dict[str, list[float]] = field(default_factory=dict)
+    # parts whose colour model learned in a frame of their reference (add_reference)
+    learned_for_reference: set[str] = field(default_factory=set)
     # the first P(O_k) values of every part with pixels (judged or not): the level its
     # colour model keeps learning near (part_colours.may_learn)
     early: dict[str, list[float]] = field(default_factory=dict)
@@ -163,6 +165,24 @@ class PassState:
         self.hand_gap += 1
         return self.hand_gap <= hand_gap or held_conf >= update_conf
 
+    def takes_held_pose(self, held_conf: float, update_conf: float, holding: bool,
+                        margin: float) -> bool:
+        """Whether the frame keeps the previous pose (confidence ``held_conf``) rather than
+        the tracker's update (``update_conf``): where it explains the frame better by
+        ``margin``, or while a hold lasts (``holding``, hold_lasts) ... unless the parts
+        whose move started the hold have been found gone and the update explains the
+        frame better. Kept on, the pose of before the move explained the frame ever worse
+        (0.23 against the update's 0.75 as the hand went on from the lifted shell to the
+        steering wheel), no colours were learned under it, and the wheel was found gone
+        550 frames late. The hold itself goes on: one started afresh would hold the update
+        of the first frame, not yet settled on what is left."""
+        if held_conf > update_conf + margin:
+            return True
+        if not holding:
+            return False
+        moot = self.hold_run > 0 and not self.held_parts & self.present
+        return not (moot and update_conf > held_conf)
+
     def judged_present(self, pid: str, after: int, before: int) -> int:
         """How many of ``pid``'s judged frames (its last ``history_frames``) strictly
         between video frames ``after`` and ``before`` found it there (P(O_k) at or above
@@ -195,13 +215,21 @@ class PassState:
     def add_reference(self, pid: str, p_o: float, frames: int, min_reference: float) -> None:
         """One more value of ``pid``'s reference level while it is known to be there; a
         completed reference under ``min_reference`` means its colours cannot tell it from its
-        surroundings (colourless: inferred from the graph like a small part)."""
+        surroundings (colourless: inferred from the graph like a small part) ... where its
+        colour model learned from some of those frames (learned_for_reference). Where it
+        learned from none (not one was confident), the reference says only that the model
+        did not know the part as seen now, and starts again: a rear axle seen whole for the
+        first time in unsure frames read -0.8 on the model of its end, was made colourless,
+        never judged, and the chassis could not be seen leaving without it."""
         ref = self.reference[pid]
         if len(ref) >= frames:
             return
         ref.append(p_o)
         if len(ref) == frames and float(np.median(ref)) < min_reference:
-            self.colourless.add(pid)
+            if pid in self.learned_for_reference:
+                self.colourless.add(pid)
+            else:
+                ref.clear()
 
     def record_hand_visits(self, i: int, done: int, hands: np.ndarray,
                            boxes: Iterable[tuple[str, tuple[int, int, int, int] | None]],
@@ -303,7 +331,7 @@ class PassState:
                 # ... on the pixels of the stretch that showed it (not those after a gap)
                 self.fell_in_view[pid] = EarlierFall(
                     fell, fell_clearly(self.evidence[pid], fell, self.clear_below),
-                    self._fall_px(pid, fell))
+                    self.fall_px(pid, fell))
             self.evidence[pid] = []
             self.evidence_px[pid] = []
         self.out_of_sight[pid] = 0
@@ -344,7 +372,7 @@ class PassState:
 
     def gone_by_own_fall(self, pid: str, min_px: float = 0.0) -> bool:
         """Whether ``pid``'s own evidence fell clearly next to a hand (clear_fall_of_part),
-        measured on at least ``min_px`` visible pixels (_fall_px), and Eq. 1 has not judged
+        measured on at least ``min_px`` visible pixels (fall_px), and Eq. 1 has not judged
         it there since: it has gone, only not been found gone yet (a steering column too
         small to judge when it left, its seat reading -0.8 on 60 pixels). A "fall" on a
         few pixels is noise: an axle under its wheels (5 pixels), a bumper seen edge-on
@@ -352,13 +380,19 @@ class PassState:
         fell = self.clear_fall_of_part(pid)
         if fell is None or self.judged_present(pid, -1, fell) > 0:
             return False
-        return self._fall_px(pid, fell) >= min_px
+        return self.fall_px(pid, fell) >= min_px
 
-    def _fall_px(self, pid: str, fell: int, window: int = 9) -> float:
+    def fall_px(self, pid: str, fell: int, before: int = 9, after: int = 60) -> float:
         """The visible pixels ``pid``'s fall at frame ``fell`` was seen on: those kept with
-        a fall an earlier stretch of sight showed (fell_in_view), else the median of the
-        pixels of the ``window`` values of its current clock from ``fell`` on (0 where
-        there are none)."""
+        a fall an earlier stretch of sight showed (fell_in_view), else the fewer of the
+        medians of the pixels of the ``before`` values of its current clock just before
+        ``fell`` (the part) and of the ``after`` values from it on (its seat; 0 where there
+        are none). A fall is seen on both: after it, on as many values as it must hold for
+        (fall_time.fall_frame), since the hand that takes a part covers it for the first
+        few (a steering wheel's 6 to 30 of 100 pixels, then its empty seat on 90); before
+        it, since a part whose model knows a few of its pixels "falls" where more of it
+        comes into view (an axle's end on 15 pixels beside a hub, then 75 once the hub
+        has gone: it reads unlike what its model knows)."""
         earlier = self.fell_in_view.get(pid)
         if earlier is not None:
             return earlier.px
@@ -367,8 +401,11 @@ class PassState:
         if len(px) != len(ev):
             return 0.0
         at = next((j for j, (f, _) in enumerate(ev) if f <= fell), len(ev))
-        seen = px[at:at + window]
-        return float(np.median(seen)) if seen else 0.0
+        seen, prior = px[at:at + after], px[max(0, at - before):at]
+        if not seen:
+            return 0.0
+        got = float(np.median(seen))
+        return min(got, float(np.median(prior))) if prior else got
 
     def learns_nothing(self, pid: str, p_o: float, frames: int, share: float,
                        min_px: float = 0.0) -> bool:
@@ -400,6 +437,7 @@ class PassState:
             self.fell_in_view.pop(q, None)
             learned[index[q]] = False
             self.reference[q] = []
+            self.learned_for_reference.discard(q)
             self.early[q] = []
             self.evidence[q] = []
             self.evidence_px[q] = []

@@ -16,8 +16,9 @@ def stand_in_pass(ids: list[str], reference: float, first_frame: int = 100) -> B
     """Parts ``ids`` (index = position), all with learned colours and a settled reference
     (and early) level of ``reference``: surely there until now."""
     s = SequenceSettings()
-    ex = SimpleNamespace(index={p: i for i, p in enumerate(ids)}, trace=None,
-                         colours=SimpleNamespace(learned=np.ones(len(ids), bool)))
+    ex = SimpleNamespace(index={p: i for i, p in enumerate(ids)}, trace=None, judged_px=31.25,
+                         colours=SimpleNamespace(learned=np.ones(len(ids), bool),
+                                                 trained=np.ones(len(ids), bool)))
     bp = BackwardPass.__new__(BackwardPass)
     bp.ex, bp.s, bp.rs = ex, s, s.removal  # type: ignore[assignment]
     st = PassState.start(ids, np.eye(4), np.zeros((8, 8), bool), RemovalDetector(s.removal),

@@ -83,3 +83,23 @@ def test_a_fall_before_a_gap_in_sight_is_judged_on_its_own_pixels() -> None:
         for f in range(640, 600, -1):
             st.add_evidence("column", f, -0.5, 80, FRAMES)
         assert st.gone_by_own_fall("column", MIN_PX) is expect
+
+
+def test_a_fall_under_the_hand_that_takes_it_is_judged_on_what_follows() -> None:
+    """Car seed 7: the hand covered the steering wheel as it fell (6 to 30 of its 100
+    pixels showed for the first frames), then its empty seat showed on 90. The fall was
+    seen on the pixels of the frames after it, not on the hand's few."""
+    st = _state([], [702])
+    for frame, p_o in CLEAR:
+        st.add_evidence("column", frame, p_o, 8 if 690 < frame <= 700 else 90, FRAMES)
+    assert st.learns_nothing("column", -0.5, FRAMES, 0.8, MIN_PX)
+
+
+def test_a_fall_as_more_of_the_part_comes_into_view_is_noise() -> None:
+    """Car seed 1: the front axle's end showed on 15 pixels beside the front right hub,
+    and its model knew only those. Once the hub had gone, 75 pixels of the axle showed and
+    read unlike that model (-0.6): a "fall" on 75 pixels, of a part seen on 15."""
+    st = _state([], [702])
+    for frame, p_o in CLEAR:
+        st.add_evidence("column", frame, p_o, 15 if frame > 700 else 75, FRAMES)
+    assert not st.learns_nothing("column", -0.5, FRAMES, 0.8, MIN_PX)

@@ -100,6 +100,7 @@ def test_restart_and_removal_forget_the_touch() -> None:
 
 def test_a_low_completed_reference_is_colourless() -> None:
     st = _state()
+    st.learned_for_reference.add("part")  # its colours were learned in those frames
     for _ in range(FRAMES):
         st.add_reference("part", 0.1, FRAMES, 0.25)
     assert "part" in st.colourless

@@ -81,3 +81,16 @@ def test_gate_is_open_while_the_reference_is_collected() -> None:
     assert may_learn(-1.0, [0.9] * 7, t_track=0.7, share=0.8, frames=8)
     assert not may_learn(-1.0, [0.9] * 8, t_track=0.7, share=0.8, frames=8)
     assert may_learn(-1.0, [0.9] * 8, t_track=0.7, share=0.0, frames=8)
+
+
+def test_a_model_unlearned_by_a_restart_stays_trained() -> None:
+    m = PartColourModels(2, bits=2)
+    assert not m.trained.any()
+    bins = np.zeros((10, 10), np.int64)
+    bins[:, 5:] = 5
+    part_index = np.full((10, 10), -1)
+    part_index[:, :5] = 0  # 50 pixels of part 0, none of part 1
+    m.update(bins, part_index, np.ones((10, 10), bool), np.array([0, 1]))
+    assert m.learned[0] and m.trained[0] and not m.trained[1]
+    m.learned[0] = False  # PassState.restart_levels: learned afresh next time
+    assert m.trained[0]

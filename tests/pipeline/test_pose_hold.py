@@ -107,3 +107,21 @@ def test_a_turn_is_the_median_of_the_last_three_shifts() -> None:
     assert not moves([None, None, 5.0])
     assert moves([None, 5.0, 4.0])
     assert not moves([0.2, 0.3, 0.5])
+
+
+def test_once_the_held_part_is_gone_the_better_update_is_taken() -> None:
+    """Car seed 7: the hold started as a hand lifted the body shell and lasted its 90
+    frames, the hand going on to the steering wheel. The shell was found gone 17 frames in,
+    and from then the update explained the frame far better (0.75) than the pose of before
+    the lift (0.23); no colours were learned under the held pose, and the wheel was found
+    gone 550 frames late. While the held part is still there the hold keeps its pose."""
+    st = _state()
+    st.hold_run = 17
+    assert st.takes_held_pose(0.23, 0.75, holding=True, margin=0.05)
+    st.present.discard("shell")
+    assert not st.takes_held_pose(0.23, 0.75, holding=True, margin=0.05)
+    # ... where the held pose still explains the frame as well, it is kept
+    assert st.takes_held_pose(0.75, 0.70, holding=True, margin=0.05)
+    # ... and without a hold, only a clearly better held pose is
+    assert not st.takes_held_pose(0.72, 0.70, holding=False, margin=0.05)
+    assert st.takes_held_pose(0.80, 0.70, holding=False, margin=0.05)

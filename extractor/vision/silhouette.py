@@ -216,6 +216,9 @@ class ContourSamples:
     centres_px: np.ndarray  # (N, 2) projection at the pose they were sampled at
     normals_px: np.ndarray  # (N, 2) unit, pointing from the object into the background
     mask: np.ndarray  # the silhouette they were checked against
+    # (N,) how far the silhouette runs on unbroken on both sides of each point along its
+    # normal, the shorter side, in pixels (capped at CONTINUOUS_CAP_PX); None: not known
+    continuous_px: np.ndarray | None = None
 
 
 def sample_contour(model: RigidModel, T_cam_model: np.ndarray, k: Intrinsics, n_points: int,
@@ -235,7 +238,8 @@ def sample_contour(model: RigidModel, T_cam_model: np.ndarray, k: Intrinsics, n_
     f0 = front[ef[:, 0]]
     f1 = np.where(ef[:, 1] >= 0, front[np.maximum(ef[:, 1], 0)], ~f0)
     sil = edges[f0 != f1]
-    empty = ContourSamples(np.zeros((0, 3)), np.zeros((0, 2)), np.zeros((0, 2)), mask)
+    empty = ContourSamples(np.zeros((0, 3)), np.zeros((0, 2)), np.zeros((0, 2)), mask,
+                           np.zeros(0))
     if len(sil) == 0:
         return empty
     pc = transform(T_cam_model, model.vertices)
@@ -262,7 +266,39 @@ def sample_contour(model: RigidModel, T_cam_model: np.ndarray, k: Intrinsics, n_
     idx: np.ndarray = np.arange(len(p_model))
     if len(idx) > n_points:
         idx = idx[np.linspace(0, len(idx) - 1, n_points).round().astype(np.int64)]
-    return ContourSamples(p_model[idx], uv[idx], n[idx], mask)
+    return ContourSamples(p_model[idx], uv[idx], n[idx], mask,
+                          continuous_px(mask, uv[idx], n[idx]))
+
+
+CONTINUOUS_CAP_PX = 32
+
+
+def continuous_px(mask: np.ndarray, uv: np.ndarray, normals: np.ndarray,
+                  cap_px: int = CONTINUOUS_CAP_PX) -> np.ndarray:
+    """Per contour point, how many pixels the silhouette ``mask`` stays full inward and
+    empty outward along the point's normal without a break, the shorter of the two (at most
+    ``cap_px``; off the image counts as empty). A correspondence line is a step model: one
+    crossing, object on one side, background on the other. Where the object is thin (a
+    spoiler, a strut) or a gap is narrow, a line longer than the run sees the far side's
+    colours as well, and at coarse scales those pull the contour onto the wrong edge (the
+    continuous distance of SRT3D / ICG's region modality)."""
+    if len(uv) == 0:
+        return np.zeros(0)
+    h, w = mask.shape
+    steps = np.arange(1, cap_px + 1, dtype=np.float64)
+    runs = []
+    for sign, want in ((-1.0, True), (1.0, False)):  # inward: full; outward: empty
+        x = np.round(uv[:, 0:1] + sign * steps[None] * normals[:, 0:1]).astype(np.int64)
+        y = np.round(uv[:, 1:2] + sign * steps[None] * normals[:, 1:2]).astype(np.int64)
+        inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+        full = np.zeros(x.shape, bool)
+        full[inside] = mask[y[inside], x[inside]] > 0
+        broken = full != want
+        # the first break (the first sample may sit on the contour's own pixel: skip it)
+        broken[:, 0] = False
+        first = np.where(broken.any(1), broken.argmax(1), cap_px)
+        runs.append(first)
+    return np.minimum(runs[0], runs[1]).astype(np.float64)
 
 
 def _contour_candidates(model: RigidModel, sil: np.ndarray, ua: np.ndarray, ub: np.ndarray,

@@ -39,6 +39,7 @@ import numpy as np
 
 from extractor.vision.camera import Intrinsics
 from extractor.vision.silhouette import (
+    CONTINUOUS_CAP_PX,
     ContourSamples,
     MaskRenderer,
     RigidModel,
@@ -64,6 +65,10 @@ class TrackerSettings:
     min_variance_segments: float = 0.25
     tikhonov_rotation: float = 10000.0  # per rad^2, in the same px^2 / variance units as H
     tikhonov_translation: float = 2.0e3  # per (diameter)^2
+    # a line takes part in a Newton step at a scale only where the silhouette runs on
+    # unbroken for this many of its segments on both sides of the contour (thin parts and
+    # narrow gaps are left to the finer scales); 0: every line (SRT3D / ICG use 3)
+    min_continuous_segments: float = 3.0
     hist_bits: int = 4  # bins per channel = 2**bits
     learning_rate: float = 0.2
     update_confidence: float = 0.5  # histograms learn only from frames this confident
@@ -176,9 +181,10 @@ class ContourViews:
                  renderer: MaskRenderer) -> None:
         self.model, self.k, self.n_points, self.renderer = model, k, n_points, renderer
         self.directions = fibonacci_sphere(n_bins)
-        self.bins: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        # per bin: model-frame points, 3D normals, continuous distances (model units)
+        self.bins: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
-    def _build(self, b: int, distance: float) -> tuple[np.ndarray, np.ndarray]:
+    def _build(self, b: int, distance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         d = self.directions[b]
         centre = self.model.centre
         z = -d
@@ -197,7 +203,12 @@ class ContourViews:
         vk = Intrinsics(f, f, half, half, size, size)
         cs = sample_contour(self.model, T, vk, self.n_points, self.renderer)
         n3 = np.concatenate([cs.normals_px, np.zeros((len(cs.normals_px), 1))], 1) @ R
-        self.bins[b] = (cs.points_model, n3)
+        # the continuous distances in model units at the point's depth in the view, so that
+        # they scale with the distance at run time (a capped run stays capped: inf)
+        assert cs.continuous_px is not None
+        z = transform(T, cs.points_model)[:, 2]
+        run = np.where(cs.continuous_px >= CONTINUOUS_CAP_PX, np.inf, cs.continuous_px)
+        self.bins[b] = (cs.points_model, n3, run * z / f)
         return self.bins[b]
 
     def samples(self, pose: np.ndarray) -> ContourSamples:
@@ -205,7 +216,7 @@ class ContourViews:
         cam = -R.T @ t - self.model.centre
         dist = float(np.linalg.norm(cam))
         b = int(np.argmax(self.directions @ (cam / max(dist, 1e-12))))
-        pts, n3 = self.bins.get(b) or self._build(b, dist)
+        pts, n3, run_m = self.bins.get(b) or self._build(b, dist)
         Xc = transform(pose, pts)
         uv = np.stack([self.k.fx * Xc[:, 0] / Xc[:, 2] + self.k.cx,
                        self.k.fy * Xc[:, 1] / Xc[:, 2] + self.k.cy], 1)
@@ -213,7 +224,9 @@ class ContourViews:
         nc /= np.maximum(np.linalg.norm(nc, axis=1, keepdims=True), 1e-12)
         ok = (Xc[:, 2] > 1e-9) & (uv[:, 0] >= 0) & (uv[:, 0] < self.k.width) & \
             (uv[:, 1] >= 0) & (uv[:, 1] < self.k.height)
-        return ContourSamples(pts[ok], uv[ok], nc[ok], np.zeros((0, 0), np.uint8))
+        run_px = np.minimum(run_m[ok] * self.k.fx / np.maximum(Xc[ok, 2], 1e-9),
+                            float(CONTINUOUS_CAP_PX))
+        return ContourSamples(pts[ok], uv[ok], nc[ok], np.zeros((0, 0), np.uint8), run_px)
 
 
 class RegionTracker:
@@ -376,6 +389,15 @@ class RegionTracker:
         n = len(cs.points_model)
         if n < 6:
             return pose, n
+        if s.min_continuous_segments > 0 and cs.continuous_px is not None:
+            long = cs.continuous_px >= min(s.min_continuous_segments * scale,
+                                           float(CONTINUOUS_CAP_PX))
+            if int(long.sum()) < 6:
+                return pose, n
+            if not long.all():
+                cs = ContourSamples(cs.points_model[long], cs.centres_px[long],
+                                    cs.normals_px[long], cs.mask, cs.continuous_px[long])
+                n = len(cs.points_model)
         L = s.segments_per_side
         d, hf, one_minus_hf, off, reg = self._tables(scale)
         bins = self._line_codes(frame_bgr, exclusion, cs, off)

@@ -8,7 +8,13 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from extractor.vision.silhouette import ContourSamples, RigidModel, render_mask, transform
+from extractor.vision.silhouette import (
+    CONTINUOUS_CAP_PX,
+    ContourSamples,
+    RigidModel,
+    render_mask,
+    transform,
+)
 from extractor.vision.tracker import (
     _EPS,
     RegionTracker,
@@ -50,6 +56,14 @@ class ReferenceTracker(RegionTracker):
         n = len(cs.points_model)
         if n < 6:
             return pose, n
+        # the lines too short for the scale left out (as RegionTracker does; its own test)
+        assert cs.continuous_px is not None
+        long = cs.continuous_px >= min(s.min_continuous_segments * scale, CONTINUOUS_CAP_PX)
+        if long.sum() < 6:
+            return pose, n
+        cs = ContourSamples(cs.points_model[long], cs.centres_px[long], cs.normals_px[long],
+                            cs.mask, cs.continuous_px[long])
+        n = len(cs.points_model)
         L = s.segments_per_side
         off = (np.arange(-L * scale, L * scale) + 0.5).astype(np.float64)
         bins, valid = self._gather(frame_bgr, exclusion, cs, off)

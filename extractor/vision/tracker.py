@@ -402,6 +402,10 @@ class RegionTracker:
         d, hf, one_minus_hf, off, reg = self._tables(scale)
         bins = self._line_codes(frame_bgr, exclusion, cs, off)
         lo = np.take(self.histograms.log_odds_lines, bins)  # 0 where a sample says nothing
+        if s.min_continuous_segments > 0 and cs.continuous_px is not None:
+            # past the silhouette's unbroken run the line would read the far side (the
+            # body beyond a gap, the table beyond a wing): those samples say nothing
+            lo[np.abs(off)[None, :] > cs.continuous_px[:, None]] = 0.0
         seg_lo = _segment_sums(lo.reshape(n, 2 * L, scale))
         seg_pf = 1.0 / (1.0 + np.exp(-np.clip(seg_lo, -30, 30)))
         # the smoothed-step mixture per line, position and segment, in two buffers

@@ -68,6 +68,7 @@ class ReferenceTracker(RegionTracker):
         off = (np.arange(-L * scale, L * scale) + 0.5).astype(np.float64)
         bins, valid = self._gather(frame_bgr, exclusion, cs, off)
         lo = np.where(valid, self.histograms.log_odds[bins], 0.0).astype(np.float64)
+        lo[np.abs(off)[None, :] > cs.continuous_px[:, None]] = 0.0  # past the run: nothing
         seg_lo = lo.reshape(n, 2 * L, scale).sum(2)
         seg_pf = 1.0 / (1.0 + np.exp(-np.clip(seg_lo, -30, 30)))
         r = np.arange(-L, L) + 0.5

@@ -8,6 +8,9 @@ Per Newton iteration, for each hypothesis model:
 2. read the pixels along every line (one gather for all lines), turn their colours into
    foreground log-odds with the foreground / background colour histograms, and sum them per
    segment of ``scale`` pixels (coarse-to-fine: long segments first, then single pixels);
+   a line reads only as far as the silhouette runs on unbroken on both sides of its point
+   (its continuous distance), and sits out the scales it is too short for: a line across a
+   thin wing or a narrow gap would read the far side's colours and pull the contour there;
 3. on each line, the posterior over the contour's position ``d`` is the product over segments
    of the smoothed-step mixture ``h_f(r - d) P_f + (1 - h_f(r - d)) P_b`` with
    ``h_f(x) = 1/2 - alpha tanh(x / (2 slope))``; its mean and variance give a Gaussian residual;

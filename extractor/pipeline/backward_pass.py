@@ -426,6 +426,8 @@ class BackwardPass:
                         st.learns_nothing(p, ps[4], s.reference_frames, s.learn_share,
                                           ex.judged_px):
                     continue
+                if self.first_model_waits(p):
+                    continue
                 if ps is None or may_learn(ps[4], st.reference[p] or st.early[p],
                                            t_track=rs.t_track, share=s.learn_share,
                                            frames=frames):
@@ -434,6 +436,17 @@ class BackwardPass:
                         st.learned_for_reference.add(p)  # from a frame of its reference
             ex.colours.update(f.bins, f.part_index, ex._region(f.part_index),
                               np.array(learn, int), f.small_hands)
+
+    def first_model_waits(self, pid: str) -> bool:
+        """Whether ``pid``'s colours, not learned yet (hidden until now, or unlearned when
+        the levels restarted), wait for the pose's hold to end: the first frame teaches a
+        model fully, and while a hand moves a large part (the hold) that part may be over
+        anything, and it is not in the hand mask. Car seed 16's seat learned the red of the
+        shell being lifted off over it, read -1 from then on, and was found gone 300 frames
+        early. (Waiting for no hand next to the part at all was worse: hands work beside
+        the seats for hundreds of frames, on the wheels, and car seed 18's seat was judged,
+        and found gone, only after the rear wheels.)"""
+        return self.st.hold_run > 0 and not self.ex.colours.learned[self.ex.index[pid]]
 
     def note_touched(self, f: FrameState) -> None:
         """The removable parts a hand is on and the largest one's share of the object: the

@@ -284,21 +284,27 @@ def continuous_px(mask: np.ndarray, uv: np.ndarray, normals: np.ndarray,
     continuous distance of SRT3D / ICG's region modality)."""
     if len(uv) == 0:
         return np.zeros(0)
-    h, w = mask.shape
     steps = np.arange(1, cap_px + 1, dtype=np.float64)
-    runs = []
-    for sign, want in ((-1.0, True), (1.0, False)):  # inward: full; outward: empty
-        x = np.round(uv[:, 0:1] + sign * steps[None] * normals[:, 0:1]).astype(np.int64)
-        y = np.round(uv[:, 1:2] + sign * steps[None] * normals[:, 1:2]).astype(np.int64)
-        inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
-        full = np.zeros(x.shape, bool)
-        full[inside] = mask[y[inside], x[inside]] > 0
-        broken = full != want
-        # the first break (the first sample may sit on the contour's own pixel: skip it)
-        broken[:, 0] = False
-        first = np.where(broken.any(1), broken.argmax(1), cap_px)
-        runs.append(first)
-    return np.minimum(runs[0], runs[1]).astype(np.float64)
+    # inward (-normal) then outward (+normal), every step of every point in one lookup
+    offsets = np.concatenate([-steps, steps])
+    full = _mask_at(mask, uv[:, None, :] + offsets[None, :, None] * normals[:, None, :])
+    broken = np.concatenate([~full[:, :cap_px], full[:, cap_px:]], 1).reshape(-1, 2, cap_px)
+    # the first break (the first sample may sit on the contour's own pixel: skip it)
+    broken[:, :, 0] = False
+    first = np.where(broken.any(2), broken.argmax(2), cap_px)
+    return first.min(1).astype(np.float64)
+
+
+def _mask_at(mask: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Whether ``mask`` is set at the nearest pixel of each point (..., 2) in x, y; off the
+    image: not set."""
+    h, w = mask.shape
+    x = np.round(points[..., 0]).astype(np.int64)
+    y = np.round(points[..., 1]).astype(np.int64)
+    inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+    full = np.zeros(x.shape, bool)
+    full[inside] = mask[y[inside], x[inside]] > 0
+    return full
 
 
 def _contour_candidates(model: RigidModel, sil: np.ndarray, ua: np.ndarray, ub: np.ndarray,
@@ -320,12 +326,7 @@ def _contour_candidates(model: RigidModel, sil: np.ndarray, ua: np.ndarray, ub: 
 
     h, w = mask.shape
     delta = 2.0
-    probes = np.concatenate([uv + delta * n, uv - delta * n])
-    x = np.round(probes[:, 0]).astype(np.int64)
-    y = np.round(probes[:, 1]).astype(np.int64)
-    inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
-    full = np.zeros(len(probes), bool)
-    full[inside] = mask[y[inside], x[inside]] > 0
+    full = _mask_at(mask, np.concatenate([uv + delta * n, uv - delta * n]))
     plus, minus = full[:n_cand], full[n_cand:]
     keep = plus != minus
     keep &= (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)

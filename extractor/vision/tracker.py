@@ -392,23 +392,24 @@ class RegionTracker:
         n = len(cs.points_model)
         if n < 6:
             return pose, n
-        if s.min_continuous_segments > 0 and cs.continuous_px is not None:
-            long = cs.continuous_px >= min(s.min_continuous_segments * scale,
-                                           float(CONTINUOUS_CAP_PX))
+        run = cs.continuous_px if s.min_continuous_segments > 0 else None
+        if run is not None:
+            long = run >= min(s.min_continuous_segments * scale, float(CONTINUOUS_CAP_PX))
             if int(long.sum()) < 6:
                 return pose, n
             if not long.all():
+                run = run[long]
                 cs = ContourSamples(cs.points_model[long], cs.centres_px[long],
-                                    cs.normals_px[long], cs.mask, cs.continuous_px[long])
+                                    cs.normals_px[long], cs.mask, run)
                 n = len(cs.points_model)
         L = s.segments_per_side
         d, hf, one_minus_hf, off, reg = self._tables(scale)
         bins = self._line_codes(frame_bgr, exclusion, cs, off)
         lo = np.take(self.histograms.log_odds_lines, bins)  # 0 where a sample says nothing
-        if s.min_continuous_segments > 0 and cs.continuous_px is not None:
+        if run is not None:
             # past the silhouette's unbroken run the line would read the far side (the
             # body beyond a gap, the table beyond a wing): those samples say nothing
-            lo[np.abs(off)[None, :] > cs.continuous_px[:, None]] = 0.0
+            lo[np.abs(off)[None, :] > run[:, None]] = 0.0
         seg_lo = _segment_sums(lo.reshape(n, 2 * L, scale))
         seg_pf = 1.0 / (1.0 + np.exp(-np.clip(seg_lo, -30, 30)))
         # the smoothed-step mixture per line, position and segment, in two buffers
